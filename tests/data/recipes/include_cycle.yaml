@@ -1,0 +1,4 @@
+name: include-cycle
+cell: cells/test.yaml
+tree:
+  include: subtrees/cycle_a.yaml

@@ -1,0 +1,5 @@
+tree:
+  sequence:
+    children:
+      - skill: _test_grip
+      - include: cycle_b.yaml

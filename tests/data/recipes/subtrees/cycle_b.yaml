@@ -1,0 +1,2 @@
+tree:
+  include: cycle_a.yaml
