@@ -1,0 +1,264 @@
+"""The run log: one SQLite file (WAL) that the runner writes and the CLI, TUI and Datasette read.
+
+`Store` opens (and creates) the file, migrates it (`cell.store.migrations`), and on every open marks runs
+that a dead process left ``running`` as ``aborted`` — a run killed with SIGKILL leaves a consistent log
+because every row is written in its own short transaction and WAL keeps the file readable at any moment.
+
+Writes go through one connection guarded by a lock, so the runner may live in a worker thread while the UI
+reads. Node-status events are the high-volume write: the runner buffers them and hands them over in batches
+(`add_events`, one transaction per batch), so a tick costs a list append, not a commit.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import socket
+import sqlite3
+import subprocess
+import threading
+from collections.abc import Iterable, Sequence
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import platformdirs
+import sqlite_utils
+
+from cell.errors import CellError
+from cell.store.migrations import migrate
+
+DB_NAME = "cell.db"
+
+
+class StoreError(CellError):
+    """The run log cannot be opened or a run id does not exist."""
+
+
+def cell_home() -> Path:
+    """The data directory: ``$CELL_HOME``, else the platform's user data dir for harnesscell."""
+    env = os.environ.get("CELL_HOME")
+    return Path(env).expanduser() if env else Path(platformdirs.user_data_dir("harnesscell"))
+
+
+def default_db_path() -> Path:
+    return cell_home() / DB_NAME
+
+
+def utc_now() -> str:
+    """UTC wall time, ISO-8601 with milliseconds (sorts as text)."""
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """``harnesscell <version>`` plus ``git describe --always --dirty`` of the source tree when it is a clone."""
+    from cell import __version__
+
+    version = f"harnesscell {__version__}"
+    src = Path(__file__).resolve().parents[2]
+    if (src / ".git").exists():
+        try:
+            out = subprocess.run(["git", "-C", str(src), "describe", "--always", "--dirty", "--tags"],
+                                 capture_output=True, text=True, timeout=3)
+            if out.returncode == 0 and out.stdout.strip():
+                version += f" ({out.stdout.strip()})"
+        except (OSError, subprocess.SubprocessError):
+            pass
+    return version
+
+
+def _proc_start(pid: int) -> int | None:
+    """Start time of process ``pid`` in clock ticks since boot (Linux /proc), None when unknown or dead/zombie."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(")") + 2:].split()  # after "pid (comm) "
+    if fields[0] in ("Z", "X"):  # a zombie has exited; only its parent has not reaped it yet
+        return None
+    return int(fields[19])
+
+
+def _process_alive(pid: int, pid_start: int | None) -> bool:
+    if Path("/proc").is_dir():
+        start = _proc_start(pid)
+        if start is None:
+            return False
+        return pid_start is None or start == pid_start  # a different start time: the pid was reused
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _json(value: Any) -> str | None:
+    return None if value is None else json.dumps(value, sort_keys=True, default=str)
+
+
+class Store:
+    """The run log at ``path`` (default ``$CELL_HOME/cell.db``); artifacts live in ``<dir of path>/artifacts``.
+
+    Attributes:
+        path: the database file.
+        db: the sqlite-utils Database (for queries; write through the methods here).
+        artifacts_dir: where runs put their files, one folder per run id.
+        recovered: run ids this open marked ``aborted`` (their process had died while they were running).
+    """
+
+    def __init__(self, path: str | Path | None = None):
+        self.path = Path(path) if path is not None else default_db_path()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            conn = sqlite3.connect(str(self.path), check_same_thread=False, isolation_level=None, timeout=10.0)
+            self.db = sqlite_utils.Database(conn)
+            self.db.enable_wal()
+            conn.execute("PRAGMA synchronous = NORMAL")  # with WAL: durable against a process crash
+            conn.execute("PRAGMA foreign_keys = ON")
+            migrate(self.db)
+        except sqlite3.DatabaseError as e:
+            raise StoreError(f"{self.path}: cannot open the run log: {e} (is it an SQLite file? use --db)") from None
+        except OSError as e:
+            raise StoreError(f"{self.path}: cannot create the run log: {e.strerror}; set CELL_HOME or use --db") from None
+        self.artifacts_dir = self.path.parent / "artifacts"
+        self._lock = threading.RLock()
+        self.host = socket.gethostname()
+        self.pid = os.getpid()
+        self.pid_start = _proc_start(self.pid)
+        self.recovered = self.mark_dead_runs_aborted()
+
+    # --- lifecycle ---------------------------------------------------------------------------------
+    def close(self) -> None:
+        with self._lock:
+            self.db.conn.close()
+
+    def __enter__(self) -> "Store":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _write(self, sql: str, params: Sequence[Any] = ()) -> sqlite3.Cursor:
+        with self._lock:
+            return self.db.conn.execute(sql, params)
+
+    # --- crash recovery --------------------------------------------------------------------------
+    def mark_dead_runs_aborted(self) -> list[int]:
+        """Mark ``running`` runs of this host whose process is gone as ``aborted``; returns their ids.
+
+        Runs of another host are left alone (their process cannot be checked from here).
+        """
+        rows = self.db.conn.execute(
+            "SELECT id, pid, pid_start FROM runs WHERE outcome = 'running' AND host = ?", (self.host,)).fetchall()
+        dead = [rid for rid, pid, start in rows if pid is None or not _process_alive(int(pid), start)]
+        for rid in dead:
+            last = self.db.conn.execute("SELECT MAX(t) FROM events WHERE run = ?", (rid,)).fetchone()[0]
+            self._write(
+                "UPDATE runs SET outcome = 'aborted', failure_cause = 'process_died', ended = ?, duration_s = ?,"
+                " message = 'the process running this trial ended without closing it (killed or crashed)'"
+                " WHERE id = ? AND outcome = 'running'", (utc_now(), last, rid))
+        return dead
+
+    # --- runs --------------------------------------------------------------------------------------
+    def start_run(self, *, batch: str, trial: int, recipe: str, recipe_path: str | None = None,
+                  recipe_hash: str | None = None, params: dict | None = None, cell: str | None = None,
+                  cell_path: str | None = None, cell_hash: str | None = None, seed: int | None = None,
+                  trial_seed: int | None = None, world: dict | None = None) -> int:
+        """Insert a run in state ``running`` (with this process's pid and host) and return its id."""
+        cur = self._write(
+            "INSERT INTO runs (batch, trial, recipe, recipe_path, recipe_hash, params_json, code_version, cell,"
+            " cell_path, cell_hash, seed, trial_seed, started, outcome, pid, pid_start, host, world_json)"
+            " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 'running', ?, ?, ?, ?)",
+            (batch, trial, recipe, recipe_path, recipe_hash, _json(params or {}), code_version(), cell, cell_path,
+             cell_hash, seed, trial_seed, utc_now(), self.pid, self.pid_start, self.host, _json(world)))
+        return int(cur.lastrowid)
+
+    def set_world(self, run_id: int, world: dict | None) -> None:
+        """Record the simulator's sampled randomisation of this run (JSON)."""
+        self._write("UPDATE runs SET world_json = ? WHERE id = ?", (_json(world), run_id))
+
+    def end_run(self, run_id: int, outcome: str, *, failure_cause: str | None = None, message: str = "",
+                duration_s: float | None = None, wall_s: float | None = None, ticks: int | None = None) -> None:
+        """Close a run with its outcome (success | failure | stopped | estopped | aborted)."""
+        self._write("UPDATE runs SET outcome = ?, failure_cause = ?, message = ?, duration_s = ?, wall_s = ?,"
+                    " ticks = ?, ended = ? WHERE id = ?",
+                    (outcome, failure_cause, message or None, duration_s, wall_s, ticks, utc_now(), run_id))
+
+    def run(self, run_id: int) -> dict:
+        """The row of run ``run_id`` (StoreError when there is none)."""
+        rows = list(self.db.query("SELECT * FROM runs WHERE id = ?", [run_id]))
+        if not rows:
+            raise StoreError(f"no run {run_id} in {self.path}; see `cell runs`")
+        return rows[0]
+
+    # --- attempts, artifacts, events ---------------------------------------------------------------
+    def add_attempt(self, run_id: int, seq: int, record: Any) -> int:
+        """Insert a finished `skills.base.AttemptRecord` and its artifacts (one transaction); returns its id."""
+        wall = _dt.datetime.fromtimestamp(record.wall_started, _dt.timezone.utc).isoformat(timespec="milliseconds")
+        duration = None if record.ended is None else record.ended - record.started
+        with self._lock:
+            conn = self.db.conn
+            conn.execute("BEGIN")
+            try:
+                cur = conn.execute(
+                    "INSERT INTO attempts (run, seq, skill, node_path, params_json, started, t_start, t_end,"
+                    " duration_s, outcome, cause, message, measurements_json)"
+                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (run_id, seq, record.skill, record.node_path, _json(record.params), wall, record.started,
+                     record.ended, duration, record.outcome or "failure", record.cause, record.message or None,
+                     _json(record.measurements)))
+                attempt_id = int(cur.lastrowid)
+                conn.executemany("INSERT INTO artifacts (run, attempt, kind, path) VALUES (?, ?, ?, ?)",
+                                 [(run_id, attempt_id, kind, str(path)) for kind, path in record.artifacts])
+                conn.execute("COMMIT")
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+        return attempt_id
+
+    def add_artifact(self, run_id: int, kind: str, path: str | Path, attempt_id: int | None = None) -> int:
+        cur = self._write("INSERT INTO artifacts (run, attempt, kind, path) VALUES (?, ?, ?, ?)",
+                          (run_id, attempt_id, kind, str(path)))
+        return int(cur.lastrowid)
+
+    def add_events(self, rows: Iterable[tuple[int, int, float, str, str, str | None]]) -> None:
+        """Insert events ``(run, tick, t, node, status, message)`` in one transaction."""
+        with self._lock:
+            conn = self.db.conn
+            conn.execute("BEGIN")
+            try:
+                conn.executemany("INSERT INTO events (run, tick, t, node, status, message) VALUES (?, ?, ?, ?, ?, ?)",
+                                 rows)
+                conn.execute("COMMIT")
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+
+    # --- operator labels ---------------------------------------------------------------------------
+    def add_label(self, *, run: int | None = None, attempt: int | None = None, outcome: str | None = None,
+                  cause: str | None = None, note: str = "", author: str | None = None) -> int:
+        """Record an operator's correction of a run's (or an attempt's) outcome and/or cause.
+
+        The views ``run_outcomes``/``attempt_outcomes`` (and so `cell stats`) use the newest label's outcome
+        and cause in place of the recorded ones. Give ``attempt`` to label an attempt, else ``run``.
+        """
+        if run is None and attempt is None:
+            raise StoreError("a label needs a run or an attempt id")
+        if outcome is not None and outcome not in ("success", "failure"):
+            raise StoreError(f"label outcome must be 'success' or 'failure', got {outcome!r}")
+        if attempt is not None:
+            row = self.db.conn.execute("SELECT run FROM attempts WHERE id = ?", (attempt,)).fetchone()
+            if row is None:
+                raise StoreError(f"no attempt {attempt} in {self.path}")
+            run = run if run is not None else row[0]
+        else:
+            self.run(run)  # raises if missing
+        cur = self._write("INSERT INTO labels (run, attempt, outcome, cause, note, author, created)"
+                          " VALUES (?, ?, ?, ?, ?, ?, ?)",
+                          (run if attempt is None else None, attempt, outcome, cause, note or None,
+                           author or os.environ.get("USER"), utc_now()))
+        return int(cur.lastrowid)
