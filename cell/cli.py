@@ -114,7 +114,10 @@ def tree_cmd(recipe: str, fmt: str, output: str | None, params: tuple[str, ...])
 
 
 def _skill_rows() -> list[dict]:
-    """Every registered skill as {name, summary, doc, causes, params: [{name, type, default, required, description}]}."""
+    """Every registered skill as {name, summary, doc, causes, params: [{name, type, default, required, description}]}.
+
+    ``summary`` is the docstring's first paragraph on one line (RST ``literal`` marks dropped).
+    """
     from pydantic_core import PydanticUndefined, to_jsonable_python
 
     from skills.registry import all_skills
@@ -135,7 +138,9 @@ def _skill_rows() -> list[dict]:
             params.append({"name": pname, "type": type_name, "required": f.is_required(),
                            "default": to_jsonable_python(default, fallback=str),
                            "description": f.description or ""})
-        rows.append({"name": name, "summary": doc.splitlines()[0] if doc else "", "doc": doc,
+        first_paragraph = doc.split("\n\n")[0]
+        summary = " ".join(first_paragraph.split()).replace("``", "")
+        rows.append({"name": name, "summary": summary, "doc": doc,
                      "causes": list(cls.causes), "params": params})
     return rows
 
@@ -151,6 +156,7 @@ def skills_cmd(as_json: bool) -> None:
         click.echo(json.dumps(rows, indent=2))
         return
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title="skills", show_lines=True)
@@ -160,8 +166,10 @@ def skills_cmd(as_json: bool) -> None:
     for row in rows:
         lines = []
         for p in row["params"]:
-            default = "required" if p["required"] else json.dumps(p["default"])
-            lines.append(f"{p['name']}: {p['type']} = {default}" if not p["required"]
-                         else f"{p['name']}: {p['type']} (required)")
-        table.add_row(row["name"], row["summary"], "\n".join(lines) or "-")
+            text = escape(f"{p['name']}: {p['type']} (required)" if p["required"]
+                          else f"{p['name']}: {p['type']} = {json.dumps(p['default'])}")
+            if p["description"]:
+                text += f" [dim]— {escape(p['description'])}[/dim]"
+            lines.append(text)
+        table.add_row(escape(row["name"]), escape(row["summary"]), "\n".join(lines) or "-")
     Console(soft_wrap=False).print(table)
