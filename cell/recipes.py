@@ -123,8 +123,14 @@ def _line(node: yaml.Node) -> int:
     return node.start_mark.line + 1
 
 
-def _construct(node: yaml.Node, loader: yaml.SafeLoader, path: Path_, problems: list[tuple[int, Path_, str]]) -> Any:
-    """Turn a composed YAML node into LMap/LSeq/plain scalars, noting duplicate keys and bad tags."""
+def _construct(node: yaml.Node, loader: yaml.SafeLoader, path: Path_, problems: list[tuple[int, Path_, str]],
+               stack: tuple[int, ...] = ()) -> Any:
+    """Turn a composed YAML node into LMap/LSeq/plain scalars, noting duplicate keys, bad tags, alias loops."""
+    if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+        if id(node) in stack:
+            problems.append((_line(node), path, "an alias refers to a mapping or list that contains it"))
+            return None
+        stack = (*stack, id(node))
     if isinstance(node, yaml.MappingNode):
         try:
             loader.flatten_mapping(node)  # `<<: *anchor` merge keys
@@ -132,7 +138,7 @@ def _construct(node: yaml.Node, loader: yaml.SafeLoader, path: Path_, problems: 
             problems.append((_line(node), path, f"bad merge key: {getattr(e, 'problem', e)}"))
         out = LMap(line=_line(node))
         for key_node, value_node in node.value:
-            key = _construct(key_node, loader, path, problems)
+            key = _construct(key_node, loader, path, problems, stack)
             if isinstance(key, (dict, list)):
                 problems.append((_line(key_node), path, "a key must be a plain name, not a mapping or a list"))
                 continue
@@ -140,14 +146,14 @@ def _construct(node: yaml.Node, loader: yaml.SafeLoader, path: Path_, problems: 
                 problems.append((_line(key_node), (*path, key),
                                  f"duplicate key (first written on line {out.key_lines[key]})"))
                 continue
-            out[key] = _construct(value_node, loader, (*path, key), problems)
+            out[key] = _construct(value_node, loader, (*path, key), problems, stack)
             out.key_lines[key] = _line(key_node)
             out.value_lines[key] = _line(value_node)
         return out
     if isinstance(node, yaml.SequenceNode):
         out_seq = LSeq(line=_line(node))
         for i, item in enumerate(node.value):
-            out_seq.append(_construct(item, loader, (*path, i), problems))
+            out_seq.append(_construct(item, loader, (*path, i), problems, stack))
             out_seq.item_lines.append(_line(item))
         return out_seq
     try:

@@ -329,3 +329,27 @@ def test_cell_check_param_override():
     assert res.output.startswith("valid.yaml:16: tree.sequence.children[0].with.speed:")
     res = runner.invoke(cli, ["check", "valid.yaml", "--param", "speed=0.3"])
     assert res.exit_code == 0 and res.output == "ok: valid.yaml\n"
+
+
+def test_errors_inside_a_subtree_name_the_include_and_the_param(tmp_path):
+    (tmp_path / "cell.yaml").write_text("name: t\nrobot: {type: sim}\ngripper: {type: sim}\n")
+    (tmp_path / "sub.yaml").write_text("params: {target: home}\ntree:\n  skill: _test_move\n"
+                                       "  with: {pose: $target, speed: $fast}\n")
+    (tmp_path / "main.yaml").write_text("name: m\ncell: cell.yaml\ntree:\n  include: sub.yaml\n"
+                                        "  with: {target: 3}\n")
+    errs = errors_of(str(tmp_path / "main.yaml"))
+    sub = str(tmp_path / "sub.yaml")
+    assert sorted(where(errs)) == [(sub, 4, "tree.with.pose"), (sub, 4, "tree.with.speed")]
+    by_key = {key: msg for _, _, key, msg in errs}
+    assert "valid string" in by_key["tree.with.pose"] and "(value of $target)" in by_key["tree.with.pose"]
+    assert by_key["tree.with.pose"].endswith(f"(included from {tmp_path / 'main.yaml'}:4)")
+    assert "undefined parameter $fast" in by_key["tree.with.speed"]
+    assert "defined here: target" in by_key["tree.with.speed"]
+
+
+def test_recursive_yaml_alias_is_an_error_not_a_crash(tmp_path):
+    (tmp_path / "cell.yaml").write_text("name: t\nrobot: {type: sim}\ngripper: {type: sim}\n")
+    path = tmp_path / "loop.yaml"
+    path.write_text("name: loop\ncell: cell.yaml\ntree: &a\n  sequence: {children: [*a]}\n")
+    errs = errors_of(str(path))
+    assert errs[0][2] == "tree.sequence.children[0]" and "alias" in errs[0][3]
