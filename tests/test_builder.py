@@ -449,3 +449,64 @@ def test_cell_skills_table_and_json():
     table = runner.invoke(cli, ["skills"])
     assert table.exit_code == 0
     assert "_test_succeed_after" in table.output and "ticks: int = 1" in table.output
+
+
+# --- the built-in skills on the fake cell ------------------------------------------------------
+
+REAL_RECIPE = """\
+name: real-skills
+cell: fake_cell.yaml
+params: {settle: 0.5}
+tree:
+  sequence:
+    name: main
+    children:
+      - skill: move_to
+        with: {pose: above}
+      - selector:
+          name: settle
+          children:
+            - timeout: {seconds: 0.2, child: {skill: wait, with: {seconds: 1.0}}}
+            - skill: wait
+              with: {seconds: $settle}
+      - skill: move_to
+        with: {pose: home}
+"""
+
+
+def test_builtin_skills_under_a_cell_clock_timeout(tmp_path):
+    from fake_cell import open_fake_cell, write_cell_config
+
+    write_cell_config(tmp_path)
+    (tmp_path / "real.yaml").write_text(REAL_RECIPE)
+    root = build_tree(load_recipe(tmp_path / "real.yaml"))
+    cell = open_fake_cell(tmp_path)
+    sink = _NullSink()
+    setup_tree(root, cell=cell, sink=sink)
+    dt = 0.02
+    for _ in range(2000):
+        root.tick_once()
+        if root.status != R:
+            break
+        cell.clock.advance(dt)
+    assert root.status == S
+    got = [(r.node_path, r.outcome) for r in sink.records]
+    assert got == [("main/move_to", "success"), ("main/settle/timeout/wait", "interrupted"),
+                   ("main/settle/wait", "success"), ("main/move_to (2)", "success")]
+    interrupted = sink.records[1]
+    assert 0.2 < interrupted.ended - interrupted.started <= 0.2 + 2 * dt  # cell seconds, not wall time
+    assert sink.records[2].measurements["waited_s"] == pytest.approx(0.5, abs=2 * dt)
+
+
+def test_builtin_skill_params_are_checked_at_load(tmp_path):
+    from fake_cell import write_cell_config
+
+    write_cell_config(tmp_path)
+    bad = REAL_RECIPE.replace("{seconds: 1.0}", "{seconds: -1}").replace("{pose: home}", "{pose: home, sped: 1}")
+    (tmp_path / "bad.yaml").write_text(bad)
+    with pytest.raises(RecipeError) as info:
+        load_recipe(tmp_path / "bad.yaml")
+    assert [e.split(": ")[0] + ": " + e.split(": ")[1] for e in info.value.errors] == [
+        f"{tmp_path / 'bad.yaml'}:13: tree.sequence.children[1].selector.children[0].timeout.child.with.seconds",
+        f"{tmp_path / 'bad.yaml'}:18: tree.sequence.children[2].with.sped",
+    ]
