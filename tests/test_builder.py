@@ -508,5 +508,5 @@ def test_builtin_skill_params_are_checked_at_load(tmp_path):
         load_recipe(tmp_path / "bad.yaml")
     assert [e.split(": ")[0] + ": " + e.split(": ")[1] for e in info.value.errors] == [
         f"{tmp_path / 'bad.yaml'}:13: tree.sequence.children[1].selector.children[0].timeout.child.with.seconds",
-        f"{tmp_path / 'bad.yaml'}:18: tree.sequence.children[2].with.sped",
+        f"{tmp_path / 'bad.yaml'}:17: tree.sequence.children[2].with.sped",
     ]
