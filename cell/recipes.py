@@ -105,10 +105,10 @@ class LSeq(list):
         return self.item_lines[index] if 0 <= index < len(self.item_lines) else self.line
 
 
-Path_ = tuple  # a key path: str keys and int indices, e.g. ("tree", "sequence", "children", 0)
+KeyPath = tuple  # a key path: str keys and int indices, e.g. ("tree", "sequence", "children", 0)
 
 
-def format_path(path: Path_) -> str:
+def format_path(path: KeyPath) -> str:
     """("tree", "sequence", "children", 0, "skill") → 'tree.sequence.children[0].skill'."""
     out = ""
     for part in path:
@@ -123,7 +123,7 @@ def _line(node: yaml.Node) -> int:
     return node.start_mark.line + 1
 
 
-def _construct(node: yaml.Node, loader: yaml.SafeLoader, path: Path_, problems: list[tuple[int, Path_, str]],
+def _construct(node: yaml.Node, loader: yaml.SafeLoader, path: KeyPath, problems: list[tuple[int, KeyPath, str]],
                stack: tuple[int, ...] = ()) -> Any:
     """Turn a composed YAML node into LMap/LSeq/plain scalars, noting duplicate keys, bad tags, alias loops."""
     if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
@@ -163,7 +163,7 @@ def _construct(node: yaml.Node, loader: yaml.SafeLoader, path: Path_, problems: 
         return None
 
 
-def parse_yaml(text: str | bytes) -> tuple[Any, list[tuple[int, Path_, str]]]:
+def parse_yaml(text: str | bytes) -> tuple[Any, list[tuple[int, KeyPath, str]]]:
     """Parse one YAML document into located data. Returns (data, problems as (line, key path, message))."""
     loader = yaml.SafeLoader(text)
     try:
@@ -179,7 +179,7 @@ def parse_yaml(text: str | bytes) -> tuple[Any, list[tuple[int, Path_, str]]]:
         loader.dispose()
     if node is None:
         return None, []
-    problems: list[tuple[int, Path_, str]] = []
+    problems: list[tuple[int, KeyPath, str]] = []
     return _construct(node, loader, (), problems), problems
 
 
@@ -276,7 +276,7 @@ class _Loader:
         self.skills = registry.all_skills()
 
     # --- errors ---------------------------------------------------------------------------------
-    def error(self, scope_or_file: _Scope | _File, line: int, path: Path_, message: str) -> None:
+    def error(self, scope_or_file: _Scope | _File, line: int, path: KeyPath, message: str) -> None:
         if isinstance(scope_or_file, _Scope):
             file, via = scope_or_file.file, scope_or_file.via
         else:
@@ -312,7 +312,7 @@ class _Loader:
         return f
 
     # --- parameters -----------------------------------------------------------------------------
-    def subst(self, value: Any, scope: _Scope, line: int, path: Path_) -> Any:
+    def subst(self, value: Any, scope: _Scope, line: int, path: KeyPath) -> Any:
         """Replace ``$name`` (whole values, at any depth) by the parameter; ``$$x`` → '$x'.
 
         An undefined parameter is reported and comes back as `_MISSING` (in place, at any depth).
@@ -347,7 +347,7 @@ class _Loader:
         return value
 
     # --- tree nodes -----------------------------------------------------------------------------
-    def node(self, value: Any, line: int, path: Path_, scope: _Scope) -> NodeSpec | None:
+    def node(self, value: Any, line: int, path: KeyPath, scope: _Scope) -> NodeSpec | None:
         """Validate one tree node (and its subtree); None when it is too broken to build."""
         if not isinstance(value, LMap):
             self.error(scope, line, path, f"a tree node is a mapping with one of {', '.join(NODE_KINDS)}; "
@@ -389,13 +389,13 @@ class _Loader:
             return self.composite(kind, body, body_path, scope, kind_line)
         return self.decorator(kind, body, body_path, scope, kind_line)
 
-    def unknown_keys(self, value: LMap, allowed: tuple[str, ...], path: Path_, scope: _Scope, what: str) -> None:
+    def unknown_keys(self, value: LMap, allowed: tuple[str, ...], path: KeyPath, scope: _Scope, what: str) -> None:
         for k in value:
             if k not in allowed:
                 self.error(scope, value.key_line(k), (*path, k),
                            f"unknown key in {what}{_close(k, allowed)}; allowed: {', '.join(allowed)}")
 
-    def name_of(self, body: LMap, path: Path_, scope: _Scope) -> str | None:
+    def name_of(self, body: LMap, path: KeyPath, scope: _Scope) -> str | None:
         if "name" not in body:
             return None
         name = self.subst(body["name"], scope, body.value_line("name"), (*path, "name"))
@@ -407,7 +407,7 @@ class _Loader:
             return None
         return name
 
-    def option(self, body: LMap, key: str, path: Path_, scope: _Scope, kind: type, minimum: float,
+    def option(self, body: LMap, key: str, path: KeyPath, scope: _Scope, kind: type, minimum: float,
                strict: bool) -> Any:
         """A numeric decorator option: ``kind`` int or float, ≥ / > ``minimum``; None (reported) when bad."""
         value = self.subst(body[key], scope, body.value_line(key), (*path, key))
@@ -422,7 +422,7 @@ class _Loader:
             return None
         return kind(value)
 
-    def flag(self, body: LMap, key: str, path: Path_, scope: _Scope, default: bool) -> bool:
+    def flag(self, body: LMap, key: str, path: KeyPath, scope: _Scope, default: bool) -> bool:
         if key not in body:
             return default
         value = self.subst(body[key], scope, body.value_line(key), (*path, key))
@@ -433,7 +433,7 @@ class _Loader:
             return default
         return value
 
-    def composite(self, kind: str, body: LMap, path: Path_, scope: _Scope, line: int) -> CompositeSpec | None:
+    def composite(self, kind: str, body: LMap, path: KeyPath, scope: _Scope, line: int) -> CompositeSpec | None:
         self.unknown_keys(body, _COMPOSITE_KEYS[kind], path, scope, what=f"a {kind}")
         name = self.name_of(body, path, scope)
         memory = self.flag(body, "memory", path, scope, True) if kind != "parallel" else True
@@ -469,7 +469,7 @@ class _Loader:
                              selected=selected, synchronise=synchronise,
                              source=f"{scope.file.display}:{body.line}")
 
-    def parallel_policy(self, body: LMap, path: Path_, scope: _Scope,
+    def parallel_policy(self, body: LMap, path: KeyPath, scope: _Scope,
                         children: list[NodeSpec] | None, line: int) -> tuple[str | None, list[int], bool]:
         choices = ", ".join(PARALLEL_POLICIES)
         if "policy" not in body:
@@ -516,7 +516,7 @@ class _Loader:
                 ok = False
         return policy, sorted(set(indices)), ok
 
-    def decorator(self, kind: str, body: LMap, path: Path_, scope: _Scope, line: int) -> DecoratorSpec | None:
+    def decorator(self, kind: str, body: LMap, path: KeyPath, scope: _Scope, line: int) -> DecoratorSpec | None:
         opt = _DECORATOR_OPTION[kind]
         allowed = ("name", "child") + ((opt,) if opt else ())
         for k in body:
@@ -558,7 +558,7 @@ class _Loader:
             setattr(spec, opt, value)
         return spec
 
-    def skill(self, value: LMap, path: Path_, scope: _Scope) -> SkillSpec | None:
+    def skill(self, value: LMap, path: KeyPath, scope: _Scope) -> SkillSpec | None:
         skill_name = value["skill"]
         skill_line = value.value_line("skill")
         if not isinstance(skill_name, str):
@@ -584,7 +584,7 @@ class _Loader:
         return SkillSpec(skill=skill_name, params=params, name=name or skill_name,
                          source=f"{scope.file.display}:{value.line}")
 
-    def params_of(self, model: type[BaseModel], raw: LMap, with_line: int, path: Path_, scope: _Scope,
+    def params_of(self, model: type[BaseModel], raw: LMap, with_line: int, path: KeyPath, scope: _Scope,
                   what: str) -> BaseModel | None:
         """Validate a ``with:`` mapping against a pydantic model; every problem at the line of its key."""
         accepted: dict[str, str] = {}
@@ -626,7 +626,7 @@ class _Loader:
             return None
         return instance if ok else None
 
-    def include(self, value: LMap, path: Path_, scope: _Scope) -> NodeSpec | None:
+    def include(self, value: LMap, path: KeyPath, scope: _Scope) -> NodeSpec | None:
         ref_line = value.value_line("include")
         ref = self.subst(value["include"], scope, ref_line, (*path, "include"))
         if ref is _MISSING:
