@@ -376,13 +376,19 @@ def node_kind(node: py_trees.behaviour.Behaviour) -> str:
     return getattr(node, "kind", type(node).__name__)
 
 
+def _skill_settings(node: Skill) -> list[str]:
+    """'key=value' for each parameter the recipe set (defaults left out), in the model's field order."""
+    order = list(type(node.params).model_fields)
+    fields = sorted(node.params.model_fields_set, key=order.index)
+    return [f"{k}={_value_text(getattr(node.params, k))}" for k in fields]
+
+
 def describe(node: py_trees.behaviour.Behaviour) -> tuple[str, str | None, str]:
     """(what it is, its name when it differs from the default, its settings) — for drawings."""
     kind = node_kind(node)
     if isinstance(node, Skill):
         base = node.skill_name
-        fields = sorted(node.params.model_fields_set, key=list(type(node.params).model_fields).index)
-        settings = " ".join(f"{k}={_value_text(getattr(node.params, k))}" for k in fields)
+        settings = " ".join(_skill_settings(node))
         name = None if node.name == base else node.name
         return base, name, settings
     settings = ""
@@ -451,7 +457,10 @@ def render_dot(root: py_trees.behaviour.Behaviour):
         counter[0] += 1
         what, name, settings = describe(node)
         lines = [name] if name else []
-        lines.append(f"{what} {settings}".strip())
+        if node_kind(node) == "skill":  # one parameter a line keeps wide leaves readable
+            lines += [what, *_skill_settings(node)]
+        else:
+            lines.append(f"{what} {settings}".strip())
         style = _DOT_STYLE.get(node_kind(node), _DECORATOR_STYLE)
         graph.add_node(pydot.Node(node_id, label='"' + "\\n".join(esc(x) for x in lines) + '"', **style))
         for c in node.children:
