@@ -31,6 +31,7 @@ only that attribute of the ground truth and gives nothing of it to the skills.
 
 from __future__ import annotations
 
+import operator
 import signal
 import threading
 import time
@@ -169,8 +170,9 @@ class RunRecorder:
 class TickLoop:
     """Ticks one tree on one clock and records node status changes; shared by the runner and the benchmark.
 
-    ``events`` receives rows ``(run, tick, t, node_path, status, message)``; they are flushed to ``store``
-    every `EVENT_FLUSH_S` wall seconds and at the end.
+    Events are rows ``(run, tick, t, node_path, status, message)``, buffered and handed to the store's
+    background `EventWriter` every `EVENT_FLUSH_S` wall seconds and at the end (`close` waits until they are
+    written).
     """
 
     def __init__(self, root: py_trees.behaviour.Behaviour, *, clock, dt: float, store: Store, run_id: int,
@@ -186,22 +188,25 @@ class TickLoop:
         self.last = [n.status for n in self.nodes]
         self.buffer: list[tuple] = []
         self.ticks = 0
+        self.writer = store.event_writer()
         self._last_flush = time.monotonic()
+        self._status_of = operator.attrgetter("status")
 
-    def record_changes(self) -> list[tuple[str, str, str | None]] | None:
-        """Append an event for every node whose status differs from the last look; returns them if a
-        tick listener wants them."""
-        t = self.clock.now()
-        changed = [] if self.on_tick is not None else None
-        last, buffer, run_id, tick = self.last, self.buffer, self.run_id, self.ticks
-        for i, node in enumerate(self.nodes):
-            status = node.status
-            if status is not last[i]:
-                last[i] = status
-                message = node.feedback_message or None
-                buffer.append((run_id, tick, t, self.paths[i], status.value, message))
-                if changed is not None:
-                    changed.append((self.paths[i], status.value, message))
+    def record_changes(self) -> list[tuple[str, str, str | None]]:
+        """Buffer an event for every node whose status differs from the last look; returns (path, status,
+        message) of those."""
+        statuses = list(map(self._status_of, self.nodes))  # C-speed; most ticks change few nodes
+        last = self.last
+        if statuses == last:
+            return []
+        self.last = statuses
+        t, run_id, tick, nodes, paths = self.clock.now(), self.run_id, self.ticks, self.nodes, self.paths
+        changed = []
+        for i in [i for i, (a, b) in enumerate(zip(statuses, last)) if a is not b]:
+            message = nodes[i].feedback_message or None
+            status = statuses[i].value
+            self.buffer.append((run_id, tick, t, paths[i], status, message))
+            changed.append((paths[i], status, message))
         return changed
 
     def tick(self) -> Status:
@@ -211,16 +216,22 @@ class TickLoop:
         changed = self.record_changes()
         if self.on_tick is not None:
             self.on_tick(Tick(self.run_id, self.ticks, self.clock.now(),
-                              {p: n.status.value for p, n in zip(self.paths, self.nodes)}, tuple(changed)))
+                              {p: s.value for p, s in zip(self.paths, self.last)}, tuple(changed)))
         if len(self.buffer) >= EVENT_FLUSH_ROWS or time.monotonic() - self._last_flush > EVENT_FLUSH_S:
             self.flush()
         return self.root.status
 
     def flush(self) -> None:
+        """Hand the buffered events to the background writer (returns at once)."""
         if self.buffer:
             rows, self.buffer = self.buffer, []
-            self.store.add_events(rows)
+            self.writer.submit(rows)
         self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        """Flush and wait until every event of this loop is in the database."""
+        self.flush()
+        self.writer.drain()
 
 
 # --- the runner --------------------------------------------------------------------------------------
@@ -439,7 +450,7 @@ class Runner:
                     node.shutdown()
         finally:
             if loop is not None:
-                loop.flush()
+                loop.close()
             self.cell = None
             cell.close()
 
@@ -510,7 +521,7 @@ class Runner:
                 raise _TrialEnd("failure", "device_fault", "the cell was put in the faulted state")
             if self.lifecycle.state != "paused":
                 return
-            loop.flush()
+            loop.close()  # paused: everything so far is in the log
             with self._wake:  # paused: no ticks, no clock steps, until resume / stop / e-stop
                 self._wake.wait_for(lambda: self.lifecycle.state != "paused" or self._stop.is_set()
                                     or self._estop.is_set(), timeout=1.0)

@@ -5,8 +5,9 @@ that a dead process left ``running`` as ``aborted`` — a run killed with SIGKIL
 because every row is written in its own short transaction and WAL keeps the file readable at any moment.
 
 Writes go through one connection guarded by a lock, so the runner may live in a worker thread while the UI
-reads. Node-status events are the high-volume write: the runner buffers them and hands them over in batches
-(`add_events`, one transaction per batch), so a tick costs a list append, not a commit.
+reads. Node-status events are the high-volume write: the runner buffers them and hands batches to an
+`EventWriter`, a background thread that inserts each batch in one transaction (SQLite does its work with
+the GIL released), so a tick costs a list append, not an insert.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import os
 import socket
 import sqlite3
 import subprocess
+import queue
 import threading
 from collections.abc import Iterable, Sequence
 from functools import lru_cache
@@ -130,9 +132,20 @@ class Store:
         self.pid = os.getpid()
         self.pid_start = _proc_start(self.pid)
         self.recovered = self.mark_dead_runs_aborted()
+        self._event_writer: EventWriter | None = None
+
+    def event_writer(self) -> "EventWriter":
+        """This store's background event writer (started on first use, stopped by `close`)."""
+        with self._lock:
+            if self._event_writer is None:
+                self._event_writer = EventWriter(self)
+            return self._event_writer
 
     # --- lifecycle ---------------------------------------------------------------------------------
     def close(self) -> None:
+        if self._event_writer is not None:
+            self._event_writer.close()
+            self._event_writer = None
         with self._lock:
             self.db.conn.close()
 
@@ -262,3 +275,50 @@ class Store:
                           (run if attempt is None else None, attempt, outcome, cause, note or None,
                            author or os.environ.get("USER"), utc_now()))
         return int(cur.lastrowid)
+
+
+class EventWriter:
+    """A background thread that writes batches of events (`Store.add_events`) so the tick loop never waits
+    for SQLite. ``submit`` returns at once; ``drain`` blocks until everything submitted is written and
+    re-raises a write error. One writer per store; it stops with ``close``.
+    """
+
+    def __init__(self, store: Store):
+        self.store = store
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._pending = 0
+        self._cond = threading.Condition()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="cell-store-events", daemon=True)
+        self._thread.start()
+
+    def submit(self, rows: list[tuple]) -> None:
+        with self._cond:
+            self._pending += 1
+        self._queue.put(rows)
+
+    def _work(self) -> None:
+        while True:
+            rows = self._queue.get()
+            if rows is None:
+                return
+            try:
+                self.store.add_events(rows)
+            except BaseException as e:  # kept for drain(): the runner's thread reports it
+                self._error = e
+            with self._cond:
+                self._pending -= 1
+                self._cond.notify_all()
+
+    def drain(self, timeout: float | None = 30.0) -> None:
+        """Wait until every submitted batch is in the database."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._pending == 0, timeout=timeout)
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise StoreError(f"{self.store.path}: writing events failed: {error}")
+
+    def close(self) -> None:
+        self.drain()
+        self._queue.put(None)
+        self._thread.join(5)
