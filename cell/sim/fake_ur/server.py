@@ -123,7 +123,14 @@ class FakeUR:
         bound = []
         try:
             for port in self.handlers:
-                bound.append((port, self._bind(port)))
+                for attempt in range(20):  # a listener closed a moment ago may take a few ms to let go
+                    try:
+                        bound.append((port, self._bind(port)))
+                        break
+                    except OSError:
+                        if attempt == 19:
+                            raise
+                        time.sleep(0.05)
         except OSError:
             for _, s in bound:
                 s.close()
@@ -138,6 +145,10 @@ class FakeUR:
 
     def _close_all(self) -> None:
         for s in list(self.listeners.values()):
+            try:
+                s.shutdown(socket.SHUT_RDWR)  # stops listening now, even while a thread sits in accept()
+            except OSError:
+                pass
             s.close()
         self.listeners.clear()
         with self.conns_lock:
