@@ -1,0 +1,165 @@
+"""The simulated robot and gripper: asynchronous moves reach their targets, unreachable targets are refused
+before anything moves, the gripper holds the cable by friction (and a weak grip slips)."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from cell import kinematics as kin
+from cell.config import load_cell_config
+from cell.devices.sim import open_sim_cell
+from cell.errors import DeviceError, SafetyError, UnreachableError
+from cell.geometry import pose_error, pose_to_T
+
+DOWN = np.array([np.pi, 0.0, 0.0])  # TCP z pointing down, x along base +x
+
+
+@pytest.fixture
+def cell():
+    c = open_sim_cell(load_cell_config("sim"), seed=3, resolution=(64, 48),
+                      overrides={"sim": {"randomize": {"cable_curvature": [0, 0], "tip_bend_deg": [0, 0]}}})
+    yield c
+    c.close()
+
+
+def run_until(cell, pred, timeout=10.0):
+    t0 = cell.clock.now()
+    while not pred():
+        assert cell.clock.now() - t0 < timeout, "timed out in sim time"
+        cell.clock.advance(1 / 50)
+    return cell.clock.now() - t0
+
+
+def test_starts_at_home_and_joints_match_fk(cell):
+    home = cell.pose("home")
+    dp, dr = pose_error(cell.robot.tcp_pose(), home)
+    assert dp < 1e-3 and dr < 1e-3
+    q = cell.robot.joint_positions()
+    T = kin.fk(q) @ pose_to_T(cell.robot.opts.tcp_offset)
+    np.testing.assert_allclose(T[:3, 3], home[:3], atol=1e-3)
+
+
+def test_move_l_is_asynchronous_and_reaches_target_on_a_trapezoid(cell):
+    r = cell.robot
+    target = np.r_[0.40, -0.05, 0.20, Rotation.from_euler("z", 0.4) .__mul__(Rotation.from_rotvec(DOWN)).as_rotvec()]
+    start = r.tcp_pose()
+    r.move_l(target, speed=0.2, accel=1.0)
+    assert not r.motion_done() and r.progress() == 0.0  # returned at once, nothing moved yet
+    progress = []
+    t = run_until(cell, lambda: (progress.append(r.progress()) or r.motion_done()))
+    assert np.all(np.diff(progress) >= -1e-12) and progress[-1] == 1.0
+    dist = np.linalg.norm(target[:3] - start[:3])
+    assert dist / 0.2 < t < dist / 0.2 + 0.2 / 1.0 + 0.1  # cruise time + accel/decel overhead
+    cell.clock.advance(0.2)
+    dp, dr = pose_error(r.tcp_pose(), target)
+    assert dp < 5e-4 and dr < 5e-3
+
+
+def test_move_j_reaches_the_fk_pose(cell):
+    r = cell.robot
+    goal = np.r_[0.35, -0.20, 0.15, DOWN]
+    q_goal = kin.ik_pose(goal, r.joint_positions(), r.opts.tcp_offset)
+    r.move_j(q_goal, speed=1.0, accel=2.0)
+    run_until(cell, r.motion_done)
+    cell.clock.advance(0.2)
+    assert pose_error(r.tcp_pose(), goal)[0] < 5e-4
+    np.testing.assert_allclose(r.joint_positions(), q_goal, atol=5e-3)
+
+
+def test_unreachable_and_unsafe_targets_are_refused_before_moving(cell):
+    r = cell.robot
+    before = r.tcp_pose()
+    with pytest.raises(UnreachableError, match="reach"):
+        r.move_l([0.78, 0.45, 0.6, *DOWN])  # inside the workspace box, beyond the arm's reach
+    with pytest.raises(SafetyError, match="workspace"):
+        r.move_l([0.3, -0.1, -0.2, *DOWN])  # below the table
+    assert r.motion_done()
+    cell.clock.advance(0.5)
+    assert pose_error(r.tcp_pose(), before)[0] < 1e-4
+
+
+def test_speed_l_moves_at_the_commanded_velocity_and_stop_l_stops(cell):
+    r = cell.robot
+    p0 = r.tcp_pose()[:3]
+    r.speed_l([0.05, 0.0, 0.0, 0, 0, 0], accel=1.0)
+    cell.clock.advance(1.0)
+    p1 = r.tcp_pose()[:3]
+    assert 0.045 < p1[0] - p0[0] < 0.052 and abs(p1[1] - p0[1]) < 1e-3
+    r.stop_l(2.0)
+    run_until(cell, r.motion_done, timeout=1.0)
+    p2 = r.tcp_pose()[:3]
+    cell.clock.advance(0.5)
+    assert np.linalg.norm(r.tcp_pose()[:3] - p2) < 2e-4
+
+
+def _grasp_point(cell, from_tip=0.03):
+    pts = cell.truth.centreline()
+    s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+    p = np.array([np.interp(s[-1] - from_tip, s, pts[:, k]) for k in range(3)])
+    return p
+
+
+def _grasp_and_lift(cell, force):
+    r, g = cell.robot, cell.gripper
+    p = _grasp_point(cell)
+    r.move_l(np.r_[p + [0, 0, 0.04], DOWN], 0.3, 1.5)
+    run_until(cell, r.motion_done)
+    r.move_l(np.r_[p, DOWN], 0.1, 1.0)
+    run_until(cell, r.motion_done)
+    cell.clock.advance(0.1)
+    g.move(0.0, speed=0.05, force=force)
+    run_until(cell, g.motion_done)
+    cell.clock.advance(0.2)
+    tip0 = cell.truth.tip_pose().position
+    r.move_l(np.r_[p + [0, 0, 0.05], DOWN], 0.05, 0.5)
+    run_until(cell, r.motion_done)
+    cell.clock.advance(1.0)
+    return tip0, cell.truth.tip_pose().position
+
+
+def test_gripper_closes_on_the_cable_and_lifts_it(cell):
+    tip0, tip1 = _grasp_and_lift(cell, force=2.0)
+    g = cell.gripper
+    assert g.object_detected()
+    assert 0.0010 < g.width() < 0.0021  # stopped on the 2 mm wire (fingers sink a little)
+    contacts = cell.truth.gripper_contacts()
+    assert contacts["left"] and contacts["right"] and contacts["cables"] == ["cable0"]
+    assert 1.5 < contacts["normal_force"] < 2.5  # the squeeze is the commanded force
+    assert tip1[2] - tip0[2] > 0.045  # the cable came along with the 5 cm lift
+    # the held cable pulls on the hand: a wrench shows at the wrist
+    assert np.linalg.norm(cell.robot.tcp_force()[:3]) > 0.01
+
+
+def test_weak_grip_lets_the_cable_slip():
+    c = open_sim_cell(load_cell_config("sim"), seed=3, resolution=(64, 48),
+                      overrides={"sim": {"randomize": {"cable_curvature": [0, 0], "tip_bend_deg": [0, 0]}}})
+    try:
+        tip0, tip1 = _grasp_and_lift(c, force=0.02)
+        assert tip1[2] - tip0[2] < 0.03  # fell out or slid far down between the fingers
+    finally:
+        c.close()
+
+
+def test_gripper_opens_to_width_without_object(cell):
+    g = cell.gripper
+    g.move(0.02, speed=0.1, force=10.0)
+    run_until(cell, g.motion_done)
+    assert abs(g.width() - 0.02) < 5e-4
+    assert not g.object_detected()
+    with pytest.raises(SafetyError):
+        g.move(-0.01)
+
+
+def test_protective_stop_on_excess_force_blocks_motion(cell):
+    r = cell.robot
+    r.opts = r.opts.model_copy(update={"protective_stop_force": 0.5})
+    _grasp_point(cell)
+    tip0, tip1 = _grasp_and_lift(cell, force=2.0)  # grasping presses on the wire … and lifts it
+    # pulling the clamped wire hard along its length exceeds 0.5 N
+    r.move_l(np.r_[cell.truth.tip_pose().position + [0.2, 0, 0.05], DOWN], 0.05, 0.5)
+    run_until(cell, lambda: r.protective_stopped() or r.motion_done())
+    assert r.protective_stopped()
+    with pytest.raises(DeviceError, match="protective stop"):
+        r.move_l(cell.pose("home"))
+    r.unlock_protective_stop()
+    r.move_l(r.tcp_pose() + [0, 0, 0.01, 0, 0, 0])
