@@ -158,7 +158,7 @@ class RobotiqGripper(Gripper):
         """Reset and activate (the fingers open and close once on a real gripper); no-op when active."""
         if self._get("STA") == 3 and self._get("FLT") == 0:
             return
-        self._set(ACT=0, ATR=0)
+        self._set(ACT=0, GTO=0, ATR=0)
         self._wait_for("STA", 0, self.cfg.activation_timeout_s, "gripper reset")
         self._set(ACT=1)
         self._wait_for("STA", 3, self.cfg.activation_timeout_s, "gripper activation")

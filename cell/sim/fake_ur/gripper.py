@@ -95,7 +95,7 @@ class RobotiqModel:
                     elif self.vars["ACT"] == 0:
                         self.sta, self.activated_at = 1, time.monotonic()
                 self.vars[name] = value
-            if self.vars["GTO"]:
+            if any(name == "GTO" and value for name, value in assignments):  # an action request
                 if self.sta != 3:
                     self.vars["FLT"] = FLT_NOT_ACTIVATED
                 elif not self.vars["FLT"]:
