@@ -1,0 +1,175 @@
+"""`cell run / runs / show / stats` through click's CliRunner: JSON shapes, tables, errors as one line.
+
+Most tests run on the fake cell (cell.runner.open_cell patched); `test_smoke_recipe_on_the_sim_cell` runs
+recipes/smoke.yaml on the real simulated cell, as the README's main command does.
+"""
+
+import json
+import os
+import sqlite3
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+import cell.runner
+from cell.cli import cli
+from fake_cell import FakeCellFactory, write_cell_config
+
+ROOT = Path(__file__).resolve().parent.parent
+
+RECIPE = """\
+name: fake-smoke
+cell: {cell}
+trials: 2
+params: {{speed: 0.25, expect: null}}
+tree:
+  sequence:
+    name: smoke
+    children:
+      - skill: move_to
+        name: to above
+        with: {{pose: above, speed: $speed}}
+      - skill: capture
+        with: {{camera: side}}
+      - skill: gripper
+        name: close
+        with: {{action: close, expect_object: $expect}}
+"""
+
+
+@pytest.fixture
+def fake(monkeypatch, tmp_path):
+    factory = FakeCellFactory()
+    monkeypatch.setattr(cell.runner, "open_cell", factory)
+    recipe = tmp_path / "fake_smoke.yaml"
+    recipe.write_text(RECIPE.format(cell=write_cell_config(tmp_path)))
+    return recipe
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+
+def test_run_json_shape_and_db_contents(fake, cell_home):
+    res = invoke("run", fake, "--trials", 3, "--seed", 5, "--json")
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    assert set(summary) == {"recipe", "batch", "trials", "successes", "runs"}
+    assert summary["recipe"] == "fake-smoke" and summary["trials"] == 3 and summary["successes"] == 3
+    assert [set(r) for r in summary["runs"]] == [{"id", "outcome", "failure_cause", "duration_s"}] * 3
+    assert "trial 3/3" in res.stderr  # progress on stderr
+    con = sqlite3.connect(cell_home / "cell.db")
+    assert con.execute("SELECT COUNT(*) FROM runs WHERE outcome = 'success'").fetchone()[0] == 3
+    assert con.execute("SELECT COUNT(*) FROM attempts").fetchone()[0] == 9
+    assert con.execute("SELECT COUNT(DISTINCT run) FROM events").fetchone()[0] == 3
+    assert con.execute("SELECT seed FROM runs").fetchall() == [(5,)] * 3
+
+
+def test_run_table_summary_with_wilson_and_causes(fake):
+    res = invoke("run", fake, "--param", "expect=true")
+    assert res.exit_code == 0, res.output
+    out = res.stdout
+    assert "fake-smoke" in out and out.count("no_object") >= 2
+    assert "successes: 0/2 = 0%  (95% Wilson interval 0.0%–65.8%)" in out
+    assert "leading failure causes: no_object ×2" in out
+
+
+def test_runs_show_stats_agree(fake, tmp_path):
+    db = tmp_path / "other.db"
+    invoke("run", fake, "--db", db, "--json")
+    invoke("run", fake, "--db", db, "--json", "--param", "expect=true", "--trials", 1)
+
+    runs = json.loads(invoke("runs", "--db", db, "--json").stdout)
+    assert [r["id"] for r in runs] == [3, 2, 1]
+    assert set(runs[0]) == {"id", "batch", "trial", "recipe", "outcome", "failure_cause", "duration_s", "started",
+                            "seed", "trial_seed"}
+    assert runs[0]["outcome"] == "failure" and runs[0]["failure_cause"] == "no_object"
+    assert len(json.loads(invoke("runs", "--db", db, "--json", "--limit", 1).stdout)) == 1
+    assert json.loads(invoke("runs", "--db", db, "--json", "--recipe", "nope").stdout) == []
+
+    detail = json.loads(invoke("show", 1, "--db", db, "--json").stdout)
+    assert set(detail) == {"run", "attempts", "artifacts", "events", "labels"}
+    assert [a["skill"] for a in detail["attempts"]] == ["move_to", "capture", "gripper"]
+    assert detail["attempts"][1]["artifacts"][0]["kind"] == "rgb"
+    assert Path(detail["artifacts"][0]["path"]).is_file() and detail["events"] > 0
+    text = invoke("show", 3, "--db", db).stdout
+    assert "failure (no_object)" in text and "attempts (3)" in text and "events:" in text
+
+    [by_recipe] = json.loads(invoke("stats", "--db", db, "--json").stdout)
+    assert by_recipe == {"recipe": "fake-smoke", "runs": 3, "successes": 2, "rate": 0.6667, "lo": 0.2077,
+                         "hi": 0.9385}
+    skills = {r["skill"]: r for r in json.loads(invoke("stats", "--db", db, "--json", "--by", "skill").stdout)}
+    assert skills["gripper"]["attempts"] == 3 and skills["gripper"]["successes"] == 2
+    assert skills["move_to"]["successes"] == 3
+    [cause] = json.loads(invoke("stats", "--db", db, "--json", "--by", "cause").stdout)
+    assert (cause["cause"], cause["runs"], cause["of_runs"]) == ("no_object", 1, 3)
+    params = json.loads(invoke("stats", "--db", db, "--json", "--by", "param:expect").stdout)
+    assert {(p["value"], p["runs"], p["successes"]) for p in params} == {(None, 2, 2), (1, 1, 0)}
+    [day] = json.loads(invoke("stats", "--db", db, "--json", "--by", "day").stdout)
+    assert day["runs"] == 3
+    assert json.loads(invoke("stats", "--db", db, "--json", "--since", "2999-01-01").stdout) == []
+    table = invoke("stats", "--db", db, "--by", "skill").stdout
+    assert "gripper" in table and "66.7%" in table
+
+
+@pytest.mark.parametrize("args, message", [
+    (["show", "42"], "error: no run 42 in"),
+    (["stats", "--by", "colour"], "error: --by 'colour': use one of recipe, skill, cause, day, param:NAME"),
+    (["stats", "--since", "yesterday"], "'yesterday' is not a date"),
+    (["run", "missing.yaml"], "missing.yaml"),
+    (["run", "{recipe}", "--param", "nope=1"], "nope"),
+    (["run", "{recipe}", "--cell", "no_such_cell"], "no_such_cell: cell config not found"),
+    (["runs", "--db", "{notdb}"], "cannot open the run log"),
+])
+def test_bad_input_is_one_line_without_traceback(fake, tmp_path, args, message):
+    notdb = tmp_path / "junk.db"
+    notdb.write_text("not sqlite " * 200)
+    args = [a.format(recipe=fake, notdb=notdb) for a in args]
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code in (1, 2), res.output
+    assert message in res.output
+    assert "Traceback" not in res.output and not isinstance(res.exception, Exception)  # SystemExit only
+    assert len([ln for ln in res.stderr.splitlines() if ln.strip()]) <= 3
+
+
+def test_a_dead_run_is_reported_aborted_on_the_next_command(fake, cell_home):
+    invoke("run", fake, "--trials", 1, "--json")
+    con = sqlite3.connect(cell_home / "cell.db")
+    con.execute("UPDATE runs SET outcome = 'running', pid = 999999999")  # a pid no process has
+    con.commit()
+    con.close()
+    res = invoke("runs", "--json")
+    assert "marked run(s) 1 aborted" in res.stderr
+    assert json.loads(res.stdout)[0]["outcome"] == "aborted"
+
+
+def test_every_command_has_help():
+    for name in ("run", "runs", "show", "stats"):
+        res = invoke(name, "--help")
+        assert res.exit_code == 0 and len(res.stdout) > 200
+
+
+def test_smoke_recipe_on_the_sim_cell(cell_home):
+    res = invoke("run", ROOT / "recipes" / "smoke.yaml", "--trials", 3, "--json")
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    assert summary["successes"] == 3, summary
+    con = sqlite3.connect(cell_home / "cell.db")
+    for run in summary["runs"]:
+        n_attempts = con.execute("SELECT COUNT(*) FROM attempts WHERE run = ? AND outcome = 'success'",
+                                 (run["id"],)).fetchone()[0]
+        assert n_attempts == 9
+        last = {}
+        for node, status in con.execute("SELECT node, status FROM events WHERE run = ? ORDER BY id", (run["id"],)):
+            last[node] = status
+        assert len(last) == 10 and set(last.values()) == {"SUCCESS"}  # the root and its 9 skills
+        pngs = [p for (p,) in con.execute("SELECT path FROM artifacts WHERE run = ?", (run["id"],))]
+        assert len(pngs) == 3 and all(os.path.getsize(p) > 1000 for p in pngs)
+        world = con.execute("SELECT world_json FROM runs WHERE id = ?", (run["id"],)).fetchone()[0]
+        assert world and "cable_length" in json.loads(world)
+    seeds = [s for (s,) in con.execute("SELECT trial_seed FROM runs ORDER BY id")]
+    assert len(set(seeds)) == 3
+    [stats] = json.loads(invoke("stats", "--json").stdout)
+    assert (stats["recipe"], stats["runs"], stats["successes"], stats["rate"]) == ("smoke", 3, 3, 1.0)
+
