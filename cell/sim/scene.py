@@ -44,7 +44,7 @@ def build_mjcf(sample: SceneSample, frames: dict[str, np.ndarray], T_base_tcp0: 
         camera_opts: the cell's sim cameras.
     """
     s = sample.settings
-    parts: list[Fragment] = [table.table(sample.table), table.lights(sample.lighting)]
+    parts: list[Fragment] = [table.table(sample.table), table.backdrop(), table.lights(sample.lighting)]
 
     hand_children = []
     for name, opt in camera_opts.items():

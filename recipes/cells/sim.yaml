@@ -17,7 +17,7 @@ gripper:
 cameras:
   gripper:                                      # eye-in-hand: T_base_cam = T_base_tcp · T_tcp_cam
     type: sim
-    T_tcp_cam: [-0.02, 0.06, -0.11, 0.686294, -0.096447, 1.610026]
+    T_tcp_cam: [0.05, 0.0, -0.06, 0.0, 0.0, 1.570796]   # ahead of the palm, looking down; image up = TCP +x
     width: 640
     height: 480
     fovy: 60
