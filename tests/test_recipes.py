@@ -353,3 +353,13 @@ def test_recursive_yaml_alias_is_an_error_not_a_crash(tmp_path):
     path.write_text("name: loop\ncell: cell.yaml\ntree: &a\n  sequence: {children: [*a]}\n")
     errs = errors_of(str(path))
     assert errs[0][2] == "tree.sequence.children[0]" and "alias" in errs[0][3]
+
+
+def test_every_shipped_recipe_checks_ok(monkeypatch):
+    root = DATA.parents[2] / "recipes"
+    shipped = sorted(root.glob("*.yaml"))
+    assert root / "smoke.yaml" in shipped
+    monkeypatch.chdir(root.parent)
+    res = CliRunner().invoke(cli, ["check", *[str(p.relative_to(root.parent)) for p in shipped]])
+    assert res.exit_code == 0, res.output
+    assert res.output.splitlines() == [f"ok: recipes/{p.name}" for p in shipped]
