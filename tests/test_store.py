@@ -32,8 +32,11 @@ def test_default_location_follows_cell_home(cell_home):
     store = Store()
     assert store.path == cell_home / "cell.db" and store.path.is_file()
     assert store.artifacts_dir == cell_home / "artifacts"
-    assert cell_home == cell_home.__class__(os.environ["CELL_HOME"]) == cell_home
+    assert str(cell_home) == os.environ["CELL_HOME"]
     store.close()
+    other = Store(cell_home / "sweep.db")  # another log in the same folder keeps its files apart
+    assert other.artifacts_dir == cell_home / "sweep-artifacts"
+    other.close()
 
 
 def test_migrations_recorded_once_and_wal(tmp_path):

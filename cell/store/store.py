@@ -103,7 +103,8 @@ def _json(value: Any) -> str | None:
 
 
 class Store:
-    """The run log at ``path`` (default ``$CELL_HOME/cell.db``); artifacts live in ``<dir of path>/artifacts``.
+    """The run log at ``path`` (default ``$CELL_HOME/cell.db``); artifacts live in ``<dir>/artifacts/<run id>/``
+    for a file named cell.db, else in ``<dir>/<stem>-artifacts/<run id>/``.
 
     Attributes:
         path: the database file.
@@ -126,7 +127,10 @@ class Store:
             raise StoreError(f"{self.path}: cannot open the run log: {e} (is it an SQLite file? use --db)") from None
         except OSError as e:
             raise StoreError(f"{self.path}: cannot create the run log: {e.strerror}; set CELL_HOME or use --db") from None
-        self.artifacts_dir = self.path.parent / "artifacts"
+        # the default log keeps $CELL_HOME/artifacts; any other file its own folder beside it, so two logs
+        # in one directory never share run-id folders
+        name = "artifacts" if self.path.name == DB_NAME else f"{self.path.stem}-artifacts"
+        self.artifacts_dir = self.path.parent / name
         self._lock = threading.RLock()
         self.host = socket.gethostname()
         self.pid = os.getpid()
