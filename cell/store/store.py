@@ -98,6 +98,11 @@ def _process_alive(pid: int, pid_start: int | None) -> bool:
     return True
 
 
+def _r6(x: float | None) -> float | None:
+    """Cell times to the microsecond (sums of tick periods carry float noise like 0.020000000000000018)."""
+    return None if x is None else round(float(x), 6)
+
+
 def _json(value: Any) -> str | None:
     return None if value is None else json.dumps(value, sort_keys=True, default=str)
 
@@ -225,8 +230,9 @@ class Store:
                     "INSERT INTO attempts (run, seq, skill, node_path, params_json, started, t_start, t_end,"
                     " duration_s, outcome, cause, message, measurements_json)"
                     " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                    (run_id, seq, record.skill, record.node_path, _json(record.params), wall, record.started,
-                     record.ended, duration, record.outcome or "failure", record.cause, record.message or None,
+                    (run_id, seq, record.skill, record.node_path, _json(record.params), wall, _r6(record.started),
+                     _r6(record.ended), _r6(duration), record.outcome or "failure", record.cause,
+                     record.message or None,
                      _json(record.measurements)))
                 attempt_id = int(cur.lastrowid)
                 conn.executemany("INSERT INTO artifacts (run, attempt, kind, path) VALUES (?, ?, ?, ?)",
