@@ -313,8 +313,9 @@ def runs_cmd(recipe: str | None, limit: int, db: str | None, as_json: bool) -> N
     for col in ("id", "recipe", "batch", "trial", "outcome", "failure cause", "duration s", "started (UTC)"):
         table.add_column(col)
     for r in rows:
-        table.add_row(str(r["id"]), r["recipe"], r["batch"], str(r["trial"]), r["outcome"], r["failure_cause"] or "",
-                      "" if r["duration_s"] is None else f"{r['duration_s']:.2f}", r["started"][:19].replace("T", " "))
+        table.add_row(str(r["id"]), r["recipe"], r["batch"][:8], str(r["trial"]), r["outcome"],
+                      r["failure_cause"] or "", "" if r["duration_s"] is None else f"{r['duration_s']:.2f}",
+                      r["started"][5:19].replace("T", " "))
     Console(soft_wrap=True).print(table)
 
 
@@ -424,3 +425,4 @@ def stats_cmd(recipe: str | None, by: str, since: str | None, db: str | None, as
     for row in rows:
         table.add_row(*[str(row[c]) for c in cols], _pct(row["rate"]), f"{_pct(row['lo'])}–{_pct(row['hi'])}")
     Console(soft_wrap=True).print(table)
+
