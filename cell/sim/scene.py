@@ -69,12 +69,14 @@ def build_mjcf(sample: SceneSample, frames: dict[str, np.ndarray], T_base_tcp0: 
     for tname, t in s.terminals.items():
         parts.append(terminal.terminal(tname, t, frames[f"hole_{tname}"], f"frames.hole_{tname}"))
         eqs = []
+        # constraint forces scale with the tiny mass of a flex vertex: only an impedance near 1 makes the
+        # screw clamp stiff (≈1e5 N/m) instead of a soft spring of ~100 N/m
         for k in range(SECURE_VERTICES):
             eq = f"secure_{tname}_{CABLE}_{k}"
             eqs.append(eq)
             parts.append(Fragment(equality=[
                 f'<connect name="{eq}" body1="{CABLE}_{n - 1 - k}" body2="{terminal.body_name(tname)}" '
-                'anchor="0 0 0" active="false" solref="0.004 1"/>']))
+                'anchor="0 0 0" active="false" solref="0.004 1" solimp="0.9999 0.9999 0.001"/>']))
         info.secure_eqs[(tname, CABLE)] = eqs
 
     off_w = max([o.width for o in camera_opts.values()] + [640])
