@@ -425,4 +425,3 @@ def stats_cmd(recipe: str | None, by: str, since: str | None, db: str | None, as
     for row in rows:
         table.add_row(*[str(row[c]) for c in cols], _pct(row["rate"]), f"{_pct(row['lo'])}–{_pct(row['hi'])}")
     Console(soft_wrap=True).print(table)
-
