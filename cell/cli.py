@@ -99,7 +99,11 @@ def tree_cmd(recipe: str, fmt: str, output: str | None, params: tuple[str, ...])
         if shutil.which("dot") is None:
             raise CellError(f"--format {fmt} needs Graphviz's `dot` on PATH: install it (apt install graphviz) "
                             f"or use --format ascii|dot")
-        data = render_dot(root).create(prog="dot", format=fmt)
+        try:
+            data = render_dot(root).create(prog="dot", format=fmt)
+        except Exception as e:  # pydot reports Graphviz failures with assorted exception types
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise CellError(f"Graphviz `dot` could not draw the tree ({first}); try --format dot or ascii") from None
         if fmt == "png" and output is None:
             output = f"{Path(recipe).stem}.png"
     if output is None:
