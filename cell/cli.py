@@ -44,6 +44,153 @@ main = cli  # console-script entry point (pyproject: cell = "cell.cli:main")
 # with @cli.group(cls=CellGroup).
 
 
+# --- perception ---
+# `cell perceive dlo` (cable instances from photos) and `cell train segmentation` (the cable segmenter).
+# Groups are shared with other areas: reuse one if another section already made it.
+
+
+def _subgroup(name: str, help_text: str) -> click.Group:
+    existing = cli.commands.get(name)
+    if isinstance(existing, click.Group):
+        return existing
+    group = CellGroup(name, help=help_text)
+    cli.add_command(group)
+    return group
+
+
+_perceive_group = _subgroup("perceive", "Run perception on images (cables, connectors).")
+_train_group = _subgroup("train", "Train the models perception uses.")
+
+
+@_train_group.command("segmentation")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="runs/segmentation", show_default=True,
+              help="Folder for checkpoints (checkpoint_epochNN.pt, best.pt).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the data, the order and the init.")
+@click.option("--epochs", type=int, default=10, show_default=True)
+@click.option("--samples-per-epoch", type=int, default=1600, show_default=True)
+@click.option("--batch-size", type=int, default=8, show_default=True)
+@click.option("--renders", type=int, default=0, show_default=True,
+              help="Simulator renders (with exact masks) to mix into training; 0 = procedural scenes only.")
+@click.option("--time-budget", type=float, default=None, help="Stop after the epoch that passes this many seconds.")
+@click.option("--install", is_flag=True, help="Copy best.pt to the package weights (models/weights/cable_unet.pt).")
+def train_segmentation(out_dir, seed, epochs, samples_per_epoch, batch_size, renders, time_budget, install):
+    """Train the cable segmenter from scratch (CPU), printing the validation IoU per epoch."""
+    import shutil
+    import sys
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from models.train import TrainConfig, train_segmenter
+    from models.weights import DEFAULT_WEIGHTS
+
+    for name, value in (("--epochs", epochs), ("--samples-per-epoch", samples_per_epoch),
+                        ("--batch-size", batch_size)):
+        if value < 1:
+            raise click.BadParameter(f"must be ≥ 1 (got {value})", param_hint=name)
+    cfg = TrainConfig(seed=seed, epochs=epochs, samples_per_epoch=samples_per_epoch, batch_size=batch_size,
+                      time_budget_s=time_budget)
+    train_frames, val_frames = _sim_training_frames(renders, seed) if renders > 0 else ([], [])
+    command = "cell train segmentation " + " ".join(sys.argv[3:]) if len(sys.argv) > 3 else "cell train segmentation"
+    with Progress(TextColumn("[bold]training"), BarColumn(), TextColumn("{task.completed}/{task.total} steps"),
+                  TextColumn("loss {task.fields[loss]:.3f}"), TimeElapsedColumn(), TimeRemainingColumn()) as bar:
+        task = bar.add_task("train", total=1, loss=float("nan"))
+
+        def on_step(step, total, loss):
+            bar.update(task, completed=step, total=total, loss=loss)
+
+        def on_epoch(r):
+            extra = f"  val IoU (renders) {r.val_iou_renders:.3f}" if r.val_iou_renders is not None else ""
+            bar.console.print(f"epoch {r.epoch:2d}  loss {r.train_loss:.3f}  val IoU {r.val_iou:.3f}{extra}"
+                              f"  ({r.seconds:.0f} s)")
+
+        result = train_segmenter(cfg, out_dir, renders=train_frames, val_renders=val_frames, on_step=on_step,
+                                 on_epoch=on_epoch, meta={"command": command})
+    click.echo(f"best epoch {result.best_epoch}: val IoU {result.best_val_iou:.3f} → {result.weights_path}")
+    if install:
+        DEFAULT_WEIGHTS.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(result.weights_path, DEFAULT_WEIGHTS)
+        click.echo(f"installed {DEFAULT_WEIGHTS}")
+
+
+@_perceive_group.command("dlo")
+@click.argument("images", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True,
+              help="Folder for <stem>_mask.png, <stem>.json (and <stem>_overlay.png).")
+@click.option("--json", "as_json", is_flag=True, help="Also print the results as a JSON list on stdout.")
+@click.option("--overlay", is_flag=True, help="Also write <stem>_overlay.png: the splines drawn on the image.")
+@click.option("--segmenter", type=click.Choice(["learned", "classical"]), default="learned", show_default=True)
+@click.option("--weights", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Segmenter weights (default: the ones shipped with harnesscell).")
+def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights):
+    """Find the cables in photos: a mask, and per cable an ordered centreline, its radius and endpoints."""
+    import json
+    from pathlib import Path
+
+    import cv2
+    import numpy as np
+
+    from perception.annotate import draw_instances
+    from perception.dlo import perceive_dlo
+
+    seg = None
+    if segmenter == "learned":
+        from models.weights import load_segmenter
+        from perception.segment import LearnedSegmenter
+
+        try:
+            seg = LearnedSegmenter(load_segmenter(weights)[0])
+        except (FileNotFoundError, ValueError) as e:
+            raise CellError(f"--weights: {e}") from None
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results, unreadable = [], []
+    for image in images:
+        path = Path(image)
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            unreadable.append(str(path))
+            click.echo(f"error: {path}: not a readable image (PNG/JPEG expected)", err=True)
+            continue
+        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        res = perceive_dlo(rgb, segmenter=seg, method=segmenter)
+        h, w = rgb.shape[:2]
+        mask = res.mask if res.mask is not None and res.mask.shape == (h, w) else np.zeros((h, w), np.uint8)
+        mask = np.where(mask > 0, 255, 0).astype(np.uint8)
+        stem = path.stem
+        cv2.imwrite(str(out / f"{stem}_mask.png"), mask)
+        doc = {"image": str(path), "width": w, "height": h, "ok": res.ok, "reason": res.reason,
+               "instances": [inst.to_json() for inst in res.instances], "mask": f"{stem}_mask.png",
+               "elapsed_ms": {k: round(float(res.elapsed_ms.get(k, 0.0)), 2)
+                              for k in ("segment", "instances", "total")}}
+        if overlay:
+            ov = draw_instances(rgb, res.instances, mask)
+            cv2.imwrite(str(out / f"{stem}_overlay.png"), cv2.cvtColor(ov, cv2.COLOR_RGB2BGR))
+            doc["overlay"] = f"{stem}_overlay.png"
+        (out / f"{stem}.json").write_text(json.dumps(doc))
+        results.append(doc)
+        if not as_json:
+            what = f"{len(res.instances)} cable(s)" if res.ok else f"no result: {res.reason}"
+            click.echo(f"{path.name}: {what}  ({doc['elapsed_ms']['total']:.0f} ms)")
+    if as_json:
+        click.echo(json.dumps(results))
+    if unreadable:
+        raise CellError(f"{len(unreadable)} of {len(images)} image(s) could not be read: {', '.join(unreadable)}")
+
+
+def _sim_training_frames(n: int, seed: int):
+    """`n` simulator renders (rgb, cable mask) for training and n//5 for validation, from randomised sim cells.
+
+    Lives on the cell side because perception/models must not import cell; arrays are what crosses over.
+    """
+    try:
+        from cell.devices.sim import render_cable_dataset
+    except ImportError:
+        raise CellError("--renders: the simulated cell offers no cable renders yet (cell.devices.sim."
+                        "render_cable_dataset); run with --renders 0") from None
+    frames = render_cable_dataset(n + max(1, n // 5), seed=seed)
+    return frames[:n], frames[n:]
+
+
 # --- authoring ---
 # `cell check`, `cell tree`, `cell skills`: validate recipes, draw their trees, list the skills a recipe can use.
 
@@ -429,3 +576,160 @@ def stats_cmd(recipe: str | None, by: str, since: str | None, db: str | None, as
     for row in rows:
         table.add_row(*[str(row[c]) for c in cols], _pct(row["rate"]), f"{_pct(row['lo'])}–{_pct(row['hi'])}")
     Console(soft_wrap=True).print(table)
+
+
+# --- sim ---
+
+@cli.group("sim", cls=CellGroup)
+def sim_group() -> None:
+    """The simulated cell and the fake UR controller."""
+
+
+@sim_group.command("fake-ur")
+@click.option("--host", default="127.0.0.42", show_default=True, help="loopback address to serve on (127.0.0.N)")
+@click.option("--rate", type=float, default=250.0, show_default=True, help="RTDE stream rate cap, Hz")
+@click.option("--contact-z", type=float, default=None, help="z (m) of a stiff surface the TCP can push on")
+@click.option("--object-width", type=float, default=None, help="width (m) of an object between the fingers")
+def sim_fake_ur(host: str, rate: float, contact_z: float | None, object_width: float | None) -> None:
+    """Serve a fake UR5e controller + Robotiq gripper (RTDE 30004, script 30003, dashboard 29999, gripper 63352).
+
+    It runs in a process of its own (ur_rtde's client holds the GIL while it connects); Ctrl-C stops it.
+    Point a cell config's robot at the same address (recipes/cells/fake_ur.yaml uses 127.0.0.42).
+    """
+    import subprocess
+    import sys
+
+    if not host.startswith("127."):
+        raise click.BadParameter("the fake serves loopback addresses only (127.0.0.N)", param_hint="--host")
+    cmd = [sys.executable, "-m", "cell.sim.fake_ur", "--host", host, "--rate", str(rate)]
+    if contact_z is not None:
+        cmd += ["--contact-z", str(contact_z)]
+    if object_width is not None:
+        cmd += ["--object-width", str(object_width)]
+    proc = subprocess.Popen(cmd)
+    try:
+        code = proc.wait()
+    except KeyboardInterrupt:
+        proc.terminate()
+        code = proc.wait()
+    if code not in (0, -2, -15):
+        raise SystemExit(code)
+
+
+# --- devices ---
+
+@cli.group("devices", cls=CellGroup)
+def devices_group() -> None:
+    """Real devices: check that every device of a cell answers."""
+
+
+@devices_group.command("check")
+@click.option("--cell", "cell_ref", default="sim", show_default=True, help="cell config path or name")
+@click.option("--deadline", type=click.FloatRange(min=0.5), default=15.0, show_default=True,
+              help="seconds allowed per device (longer when the device's own timeouts are longer)")
+def devices_check(cell_ref: str, deadline: float) -> None:
+    """Connect to every device of a cell config and print one status line each (nothing moves).
+
+    Exits 1 with the reason when a device fails or does not answer within its deadline.
+    """
+    from cell.config import load_cell_config
+    from cell.devices.check import check_devices
+
+    config = load_cell_config(cell_ref)
+
+    def show(r) -> None:
+        mark = click.style("ok  ", fg="green") if r.ok else click.style("FAIL", fg="red")
+        click.echo(f"{mark} {r.key:<16} {r.line} ({r.seconds:.1f} s)")
+
+    results = check_devices(config, deadline, on_result=show)
+    failed = [r.key for r in results if not r.ok]
+    if failed:
+        raise CellError(f"{len(failed)} of {len(results)} devices of {config.path} failed: {', '.join(failed)}")
+
+
+# --- sim (the simulated cell's views) ---
+# Joins the `sim` group if another section made it already (the fake UR controller's), else makes it.
+
+def _sim_group() -> click.Group:
+    group = cli.commands.get("sim")
+    if group is None:
+        group = CellGroup("sim", help="The simulated cell: render a camera, list the scene's parts.")
+        cli.add_command(group)
+    return group
+
+
+sim_views = _sim_group()
+
+
+def _open_sim(cell_ref: str, seed: int, pose: str | None = None):
+    from cell.config import load_cell_config
+    from cell.devices import open_cell
+    from cell.errors import ConfigError
+
+    config = load_cell_config(cell_ref)
+    if not config.is_sim:
+        raise ConfigError(f"{config.path}: robot.type is {config.robot.type!r}; `cell sim` needs a sim cell")
+    cell = open_cell(config, seed=seed)
+    if pose is not None:
+        cell.robot.move_l(cell.pose(pose), 0.5, 2.0)
+        t0 = cell.clock.now()
+        while not cell.robot.motion_done() and cell.clock.now() - t0 < 30:
+            cell.clock.advance(1.0 / config.tick_hz)
+        cell.clock.advance(0.2)
+    return cell
+
+
+@sim_views.command("view")
+@click.option("--camera", required=True, help="camera name of the cell config (e.g. gripper, side, top)")
+@click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False), help="PNG file to write")
+@click.option("--seed", type=int, default=0, show_default=True, help="seed of the randomised scene")
+@click.option("--cell", "cell_ref", default="sim", show_default=True, help="cell config path or name")
+@click.option("--pose", default=None, help="named pose to move the robot to first (e.g. correction)")
+@click.option("--depth", "kind", flag_value="depth", help="write the depth image (colour-mapped, near = warm)")
+@click.option("--seg", "kind", flag_value="seg", help="write the ground-truth instance masks")
+def sim_view(camera: str, out: str, seed: int, cell_ref: str, pose: str | None, kind: str | None) -> None:
+    """Render one camera of the simulated cell to a PNG."""
+    from pathlib import Path
+
+    import cv2
+
+    from cell.devices.sim import view_image
+
+    cell = _open_sim(cell_ref, seed, pose)
+    try:
+        img = view_image(cell, camera, kind or "rgb")
+    finally:
+        cell.close()
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), img[..., ::-1]):
+        raise click.ClickException(f"{out}: could not write the PNG (is the extension .png?)")
+    click.echo(f"wrote {path} ({img.shape[1]}×{img.shape[0]}, {kind or 'rgb'}, camera {camera}, seed {seed})")
+
+
+@sim_views.command("info")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--cell", "cell_ref", default="sim", show_default=True, help="cell config path or name")
+@click.option("--sampled", is_flag=True, help="also list every randomised value of this seed")
+def sim_info(seed: int, cell_ref: str, sampled: bool) -> None:
+    """List the simulated cell's parts (and, with --sampled, the randomised values of the seed)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from cell.devices.sim import describe
+
+    cell = _open_sim(cell_ref, seed)
+    try:
+        table = Table(title=f"sim cell {cell.config.name!r}, seed {seed}")
+        table.add_column("part")
+        table.add_column("description")
+        for part, text in describe(cell):
+            table.add_row(part, text)
+        console = Console(soft_wrap=True)
+        console.print(table)
+        if sampled:
+            for key, value in cell.truth.sampled.items():
+                console.print(f"{key}: {value}")
+    finally:
+        cell.close()
+

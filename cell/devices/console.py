@@ -66,6 +66,11 @@ class ConsoleOperator(Operator):
         with cls._lock:
             cls._handler = handler
 
+    def status(self) -> str:
+        via = "the UI" if type(self)._handler is not None else "the terminal"
+        limit = f", {self.cfg.timeout_s:g} s to answer" if self.cfg.timeout_s else ""
+        return f"console operator (asks on {via}{limit})"
+
     def question(self, hole: str) -> str:
         return self.cfg.prompt.replace("{hole}", hole)
 

@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from cell.config import CellConfig, DeviceSpec
 from cell.devices.base import Gripper
-from cell.devices.options import parse_options, where
+from cell.devices.options import is_placeholder, parse_options, where
 from cell.errors import ConfigError, DeviceError, DeviceTimeout
 from cell.safety import Limits
 
@@ -185,14 +185,20 @@ class RobotiqGripper(Gripper):
         return self._get("OBJ") in (1, 2)
 
 
-def build(spec: DeviceSpec, config: CellConfig, robot=None, **_) -> RobotiqGripper:
-    """The ``gripper:`` entry → a connected, activated `RobotiqGripper` (host defaults to the robot's)."""
+def build(spec: DeviceSpec, config: CellConfig, robot=None, check: bool = False, **_) -> RobotiqGripper:
+    """The ``gripper:`` entry → a connected, activated `RobotiqGripper` (host defaults to the robot's).
+
+    ``check=True`` (`cell devices check`) connects without activating: activation moves the fingers."""
     cfg = parse_options(RobotiqConfig, spec, config, "gripper")
     host = cfg.host or getattr(getattr(robot, "cfg", None), "host", None)
+    if is_placeholder(host):
+        raise ConfigError(f"{where(config)}: robot.host: {host} is a placeholder; the gripper shares the robot's "
+                          "address: set it (see docs/hardware.md)")
     if not host:
         raise ConfigError(f"{where(config)}: gripper.host: not set and the robot has no host to share; "
                           "set the controller's address")
     gripper = RobotiqGripper(cfg, host, config.limits)
     gripper.connect()
-    gripper.activate()
+    if not check:
+        gripper.activate()
     return gripper
