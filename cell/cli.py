@@ -733,3 +733,90 @@ def sim_info(seed: int, cell_ref: str, sampled: bool) -> None:
     finally:
         cell.close()
 
+
+# --- sim (the simulated cell's views) ---
+# Joins the `sim` group if another section made it already (the fake UR controller's), else makes it.
+
+def _sim_group() -> click.Group:
+    group = cli.commands.get("sim")
+    if group is None:
+        group = CellGroup("sim", help="The simulated cell: render a camera, list the scene's parts.")
+        cli.add_command(group)
+    return group
+
+
+sim_views = _sim_group()
+
+
+def _open_sim(cell_ref: str, seed: int, pose: str | None = None):
+    from cell.config import load_cell_config
+    from cell.devices import open_cell
+    from cell.errors import ConfigError
+
+    config = load_cell_config(cell_ref)
+    if not config.is_sim:
+        raise ConfigError(f"{config.path}: robot.type is {config.robot.type!r}; `cell sim` needs a sim cell")
+    cell = open_cell(config, seed=seed)
+    if pose is not None:
+        cell.robot.move_l(cell.pose(pose), 0.5, 2.0)
+        t0 = cell.clock.now()
+        while not cell.robot.motion_done() and cell.clock.now() - t0 < 30:
+            cell.clock.advance(1.0 / config.tick_hz)
+        cell.clock.advance(0.2)
+    return cell
+
+
+@sim_views.command("view")
+@click.option("--camera", required=True, help="camera name of the cell config (e.g. gripper, side, top)")
+@click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False), help="PNG file to write")
+@click.option("--seed", type=int, default=0, show_default=True, help="seed of the randomised scene")
+@click.option("--cell", "cell_ref", default="sim", show_default=True, help="cell config path or name")
+@click.option("--pose", default=None, help="named pose to move the robot to first (e.g. correction)")
+@click.option("--depth", "kind", flag_value="depth", help="write the depth image (colour-mapped, near = warm)")
+@click.option("--seg", "kind", flag_value="seg", help="write the ground-truth instance masks")
+def sim_view(camera: str, out: str, seed: int, cell_ref: str, pose: str | None, kind: str | None) -> None:
+    """Render one camera of the simulated cell to a PNG."""
+    from pathlib import Path
+
+    import cv2
+
+    from cell.devices.sim import view_image
+
+    cell = _open_sim(cell_ref, seed, pose)
+    try:
+        img = view_image(cell, camera, kind or "rgb")
+    finally:
+        cell.close()
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), img[..., ::-1]):
+        raise click.ClickException(f"{out}: could not write the PNG (is the extension .png?)")
+    click.echo(f"wrote {path} ({img.shape[1]}×{img.shape[0]}, {kind or 'rgb'}, camera {camera}, seed {seed})")
+
+
+@sim_views.command("info")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--cell", "cell_ref", default="sim", show_default=True, help="cell config path or name")
+@click.option("--sampled", is_flag=True, help="also list every randomised value of this seed")
+def sim_info(seed: int, cell_ref: str, sampled: bool) -> None:
+    """List the simulated cell's parts (and, with --sampled, the randomised values of the seed)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from cell.devices.sim import describe
+
+    cell = _open_sim(cell_ref, seed)
+    try:
+        table = Table(title=f"sim cell {cell.config.name!r}, seed {seed}")
+        table.add_column("part")
+        table.add_column("description")
+        for part, text in describe(cell):
+            table.add_row(part, text)
+        console = Console(soft_wrap=True)
+        console.print(table)
+        if sampled:
+            for key, value in cell.truth.sampled.items():
+                console.print(f"{key}: {value}")
+    finally:
+        cell.close()
+

@@ -618,3 +618,77 @@ def open_sim_cell(config: CellConfig, seed: int = 0, overrides: dict[str, Any] |
     truth.sampled["config_hash"] = config.content_hash
     return Cell(config=config, robot=robot, gripper=gripper, cameras=cameras, operator=operator, clock=clock,
                 truth=truth, closers=[world.close])
+
+
+# --- viewing (the `cell sim` commands) --------------------------------------------------------
+
+def _instance_colours(names: list[str]) -> dict[str, tuple[int, int, int]]:
+    fixed = {"table": (40, 40, 40), "gripper": (90, 90, 200), "warehouse": (120, 120, 120)}
+    out = {}
+    for i, n in enumerate(sorted(names)):
+        hue = (i * 0.17) % 1.0
+        import colorsys
+
+        out[n] = fixed.get(n) or tuple(int(255 * c) for c in colorsys.hsv_to_rgb(hue, 0.9, 1.0))
+    return out
+
+
+def view_image(cell: Cell, camera: str, kind: str = "rgb") -> np.ndarray:
+    """An RGB uint8 picture of what ``camera`` sees: the frame (``rgb``), depth as a colour map (``depth``,
+    near = warm) or the ground-truth instance masks (``seg``)."""
+    import cv2
+
+    cam = cell.camera(camera)
+    if kind == "rgb":
+        return cam.grab().rgb
+    if kind == "depth":
+        depth = cam.grab().depth
+        if depth is None:
+            raise ConfigError(f"cameras.{camera}: depth is off for this camera (depth: false)")
+        valid = depth > 0
+        lo, hi = (float(np.percentile(depth[valid], 1)), float(np.percentile(depth[valid], 99))) if valid.any() \
+            else (0.0, 1.0)
+        norm = np.clip((depth - lo) / max(hi - lo, 1e-6), 0, 1)
+        img = cv2.applyColorMap((255 * (1 - norm)).astype(np.uint8), cv2.COLORMAP_TURBO)[..., ::-1].copy()
+        img[~valid] = 0
+        return img
+    if kind == "seg":
+        masks = cell.truth.masks(camera)
+        colours = _instance_colours(list(masks))
+        h, w = next(iter(masks.values())).shape if masks else (cam.height, cam.width)
+        img = np.zeros((h, w, 3), np.uint8)
+        for name, m in masks.items():
+            img[m] = colours[name]
+        return img
+    raise ValueError(f"unknown view kind {kind!r}")
+
+
+def describe(cell: Cell) -> list[tuple[str, str]]:
+    """(part, description) rows for `cell sim info`."""
+    world: World = cell.truth.world
+    s = world.sample.settings
+    m = world.model
+    rows = [("world", f"timestep {s.timestep * 1000:g} ms, {m.nbody} bodies, {m.ngeom} geoms, "
+                      f"{m.nflex} flex, {m.neq} equalities; seed {cell.truth.sampled.get('seed')}")]
+    rows.append(("table", f"top at z = 0, colour {np.round(world.sample.table.rgb1, 2).tolist()}, "
+                          f"texture {world.sample.table.texture}"))
+    c = s.cable
+    for name in world.info.cables:
+        pts = world.cable_points(name)
+        rows.append((name, f"{c.length * 1000:.0f} mm × {c.diameter * 1000:.1f} mm, {len(pts)} vertices, "
+                           f"E {c.young:.2g} Pa, tip bend {c.tip_bend_deg:.1f}°, clamped at "
+                           f"{np.round(pts[0], 3).tolist()}, tip at {np.round(pts[-1], 3).tolist()}"))
+        if name in world.info.connectors:
+            rows.append((world.info.connectors[name], f"connector {np.round(np.asarray(c.connector.size) * 1000, 1).tolist()} mm on {name}'s tip"))
+    for t, ts in s.terminals.items():
+        T = world.hole_T(t)
+        rows.append((t, f"hole {ts.hole_size * 1000:.1f} mm square, {ts.hole_depth * 1000:.0f} mm deep, screw "
+                        f"{ts.screw_intrusion * 1000:.1f} mm into it at {ts.screw_depth * 1000:.0f} mm; entry at "
+                        f"{np.round(T[:3, 3], 3).tolist()}, axis {np.round(T[:3, 2], 3).tolist()}"))
+    g = cell.gripper
+    rows.append(("gripper", f"parallel, {g.max_width * 1000:.0f} mm stroke, now {g.width() * 1000:.1f} mm"))
+    rows.append(("robot", f"UR5e kinematics, TCP at {np.round(cell.robot.tcp_pose()[:3], 3).tolist()}"))
+    for name, cam in cell.cameras.items():
+        rows.append((f"camera {name}", f"{cam.status()}, fovy {cam.opts.fovy:g}°, at "
+                                       f"{np.round(cam.T_base_cam()[:3, 3], 3).tolist()}"))
+    return rows

@@ -30,7 +30,7 @@ def backdrop(y=-0.45, x_range=(0.05, 0.6), height=0.35, rgb=(0.55, 0.56, 0.58)) 
     """A matte panel behind the correction area, so the side camera sees the tip against a plain background."""
     f = Fragment()
     cx, hx = (x_range[0] + x_range[1]) / 2, (x_range[1] - x_range[0]) / 2
-    f.worldbody.append(f'<geom name="table_backdrop" type="box" pos="{cx:.4f} {y:.4f} {height / 2:.4f}" '
+    f.worldbody.append(f'<geom name="backdrop" type="box" pos="{cx:.4f} {y:.4f} {height / 2:.4f}" '
                        f'size="{hx:.4f} 0.005 {height / 2:.4f}" rgba="{vec(rgb)} 1" '
                        'contype="0" conaffinity="0"/>')
     return f
