@@ -55,41 +55,50 @@ def _filters(recipe: str | None, since: str | None, started_col: str) -> tuple[s
     return (" AND " + " AND ".join(where)) if where else "", args
 
 
-def stats(store: Store, *, by: str = "recipe", recipe: str | None = None, since: str | None = None
-          ) -> list[dict[str, Any]]:
+#: ``run_outcomes`` / ``attempt_outcomes`` with the recorded outcome and cause in place of the labelled ones
+_RECORDED_RUNS = "(SELECT *, outcome AS final_outcome, failure_cause AS final_cause FROM runs)"
+_RECORDED_ATTEMPTS = ("(SELECT a.*, r.recipe AS recipe, r.started AS run_started, a.outcome AS final_outcome,"
+                      " a.cause AS final_cause FROM attempts a JOIN runs r ON r.id = a.run)")
+
+
+def stats(store: Store, *, by: str = "recipe", recipe: str | None = None, since: str | None = None,
+          labelled: bool = True) -> list[dict[str, Any]]:
     """Success statistics grouped ``by`` recipe | skill | cause | day | param:NAME (rows as in docs/cli.md).
 
-    ``since`` is an ISO date or time (UTC) compared with the run's start.
+    ``since`` is an ISO date or time (UTC) compared with the run's start. ``labelled`` (default) counts
+    outcomes and causes after operator labels; False counts them as the runner recorded them.
     """
     db = store.db
+    run_outcomes = "run_outcomes" if labelled else _RECORDED_RUNS
+    attempt_outcomes = "attempt_outcomes" if labelled else _RECORDED_ATTEMPTS
     if by == "recipe":
         extra, args = _filters(recipe, since, "started")
         rows = db.query(
-            "SELECT recipe, COUNT(*) AS runs, SUM(final_outcome = 'success') AS successes FROM run_outcomes"
+            f"SELECT recipe, COUNT(*) AS runs, SUM(final_outcome = 'success') AS successes FROM {run_outcomes}"
             f" WHERE final_outcome IN ('success', 'failure'){extra} GROUP BY recipe ORDER BY recipe", args)
         return [_rate_row(dict(r), "runs") for r in rows]
     if by == "skill":
         extra, args = _filters(recipe, since, "run_started")
         rows = db.query(
             "SELECT recipe, skill, COUNT(*) AS attempts, SUM(final_outcome = 'success') AS successes"
-            f" FROM attempt_outcomes WHERE final_outcome IN ('success', 'failure'){extra}"
+            f" FROM {attempt_outcomes} WHERE final_outcome IN ('success', 'failure'){extra}"
             " GROUP BY recipe, skill ORDER BY recipe, skill", args)
         return [_rate_row(dict(r), "attempts") for r in rows]
     if by == "day":
         extra, args = _filters(recipe, since, "started")
         rows = db.query(
             "SELECT recipe, substr(started, 1, 10) AS day, COUNT(*) AS runs,"
-            " SUM(final_outcome = 'success') AS successes FROM run_outcomes"
+            f" SUM(final_outcome = 'success') AS successes FROM {run_outcomes}"
             f" WHERE final_outcome IN ('success', 'failure'){extra} GROUP BY recipe, day ORDER BY recipe, day",
             args)
         return [_rate_row(dict(r), "runs") for r in rows]
     if by == "cause":
         extra, args = _filters(recipe, since, "started")
         totals = {r["recipe"]: r["n"] for r in db.query(
-            "SELECT recipe, COUNT(*) AS n FROM run_outcomes"
+            f"SELECT recipe, COUNT(*) AS n FROM {run_outcomes}"
             f" WHERE final_outcome IN ('success', 'failure'){extra} GROUP BY recipe", args)}
         rows = db.query(
-            "SELECT recipe, COALESCE(final_cause, 'unknown') AS cause, COUNT(*) AS runs FROM run_outcomes"
+            f"SELECT recipe, COALESCE(final_cause, 'unknown') AS cause, COUNT(*) AS runs FROM {run_outcomes}"
             f" WHERE final_outcome = 'failure'{extra} GROUP BY recipe, cause ORDER BY recipe, runs DESC, cause",
             args)
         out = []
@@ -104,7 +113,7 @@ def stats(store: Store, *, by: str = "recipe", recipe: str | None = None, since:
         extra, args = _filters(recipe, since, "started")
         rows = db.query(
             "SELECT recipe, json_extract(params_json, '$.' || ?) AS value, COUNT(*) AS runs,"
-            " SUM(final_outcome = 'success') AS successes FROM run_outcomes"
+            f" SUM(final_outcome = 'success') AS successes FROM {run_outcomes}"
             f" WHERE final_outcome IN ('success', 'failure'){extra}"
             " GROUP BY recipe, value ORDER BY recipe, value", [f'"{name}"', *args])
         return [_rate_row({"recipe": r["recipe"], "param": name, "value": r["value"], "runs": r["runs"],
@@ -138,6 +147,34 @@ def list_runs(store: Store, *, recipe: str | None = None, limit: int = 20) -> li
         "SELECT id, batch, trial, recipe, final_outcome AS outcome, final_cause AS failure_cause, duration_s,"
         f" started, seed, trial_seed FROM run_outcomes{where} ORDER BY id DESC LIMIT ?", [*args, limit])
     return [dict(r) for r in rows]
+
+
+def find_runs(store: Store, *, recipe: str | None = None, outcome: str | None = None, since: str | None = None,
+              until: str | None = None, limit: int = 500) -> list[dict[str, Any]]:
+    """Runs newest first, filtered for the history view: by recipe name, by outcome (after labels), and by
+    start date (``since`` ≤ started, started < the day after ``until``; ISO dates, UTC).
+
+    Each row has the `list_runs` columns plus ``recorded_outcome``/``recorded_cause`` (as the runner wrote
+    them), ``labelled`` (0/1) and ``message``.
+    """
+    where, args = [], []
+    if recipe:
+        where.append("recipe = ?")
+        args.append(recipe)
+    if outcome:
+        where.append("final_outcome = ?")
+        args.append(outcome)
+    if since:
+        where.append("started >= ?")
+        args.append(since)
+    if until:
+        where.append("started < date(?, '+1 day')")
+        args.append(until[:10])
+    sql = ("SELECT id, batch, trial, recipe, final_outcome AS outcome, final_cause AS failure_cause, duration_s,"
+           " started, seed, trial_seed, outcome AS recorded_outcome, failure_cause AS recorded_cause, labelled,"
+           " message FROM run_outcomes" + (" WHERE " + " AND ".join(where) if where else "")
+           + " ORDER BY id DESC LIMIT ?")
+    return [dict(r) for r in store.db.query(sql, [*args, limit])]
 
 
 def _loads(text: str | None) -> Any:
