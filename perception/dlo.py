@@ -1,0 +1,588 @@
+"""Cable instances from a binary mask: ordered centrelines, endpoints, radius and a B-spline per cable.
+
+The method is our own mix of the skeleton-graph family summarised in notes/dlo_methods.md (FASTDLO, mBEST):
+
+1. mask → clean (specks dropped, pin holes filled) → distance transform (radius) → skeleton (Zhang), on a
+   half-resolution mask when the cables are wide enough (the skeleton then costs a quarter);
+2. skeleton pixels → 8-neighbour graph (a diagonal link is dropped where an L-shaped 4-path exists, so a
+   thin line has degree 2 everywhere); junctions = degree ≥ 3, endpoints = degree 1;
+3. the graph cut at the junctions gives simple *segments*; spurs (a free end and a junction, shorter than
+   ~2 radii, as mBEST) are removed; junctions joined by a segment shorter than ~2.5 radii merge into one
+   *crossing cluster* (an X crossing of two wide cables skeletonises into two Y's and a short bridge);
+4. at each cluster the segment ends are paired so that cables go straight through: the pairing minimises the
+   summed bending (1 + cos of the two inward directions), the misalignment with the chord between the ends and,
+   when an image is given, the colour difference (Lab); an end may stay unpaired (a T: a cable ending at
+   another). All pairings are enumerated for ≤ 8 ends (time-boxed), greedy beyond;
+5. segments chained through the pairs → one path per cable (loops allowed); free path ends that face each other
+   across a small gap (occlusion, a segmentation drop-out) are bridged; each end is extended along its
+   tangent to where the mask ends (the skeleton stops about one radius short of the real tip);
+6. a smoothing B-spline (`scipy.interpolate.splprep`, k = 3, s = n·σ², σ = 0.7 px) per path, parameterised by
+   arc-length fraction; points resampled every `spacing_px` along it.
+
+Never raises on a mask: bad input, an empty or a flooded mask, or an overrun of the time budget gives a
+`DloResult` with ok=False and a reason.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+from scipy import sparse
+from scipy.interpolate import splprep
+from scipy.sparse.csgraph import breadth_first_order, connected_components
+from skimage.morphology import skeletonize
+
+from perception.types import CableInstance, DloResult
+
+_OFFSETS_HALF = ((0, 1), (1, 0), (1, 1), (1, -1))  # (dy, dx): each undirected 8-neighbour link once
+
+
+@dataclass
+class DloParams:
+    """Tuning of `extract_instances` (pixels at the mask's resolution)."""
+
+    min_length_px: float = 20.0  # shorter instances are dropped (specks, stubs)
+    spacing_px: float = 4.0  # output centreline point spacing
+    spur_factor: float = 2.0  # spurs shorter than spur_factor·radius (+3 px) are pruned
+    merge_factor: float = 2.5  # junctions closer than merge_factor·radius (+3 px) form one crossing
+    max_pair_cost: float = 0.9  # an end pairing costlier than this leaves both ends free
+    unpaired_cost: float = 0.45  # cost of leaving an end free at a cluster
+    colour_weight: float = 0.5  # weight of the Lab colour difference in the pairing cost (with an image)
+    gap_factor: float = 5.0  # free ends closer than gap_factor·radius (+6 px) and aligned are bridged
+    gap_max_angle_deg: float = 35.0
+    smoothing_px: float = 0.7  # σ of the spline's smoothing, px
+    half_res_min_radius_px: float = 3.0  # skeletonise at half resolution when cables are at least this thick
+    max_mask_fraction: float = 0.5  # a mask covering more of the image than this is not a cable mask
+    time_budget_ms: float = 500.0  # hard limit; past it, the result is a failure with a reason
+
+
+class _Timeout(Exception):
+    pass
+
+
+def check_mask(mask: Any) -> str | None:
+    """None if `mask` is a usable H×W mask (bool, or uint8 with foreground > 127), else a one-line reason."""
+    if mask is None:
+        return "no mask"
+    if not isinstance(mask, np.ndarray):
+        return f"mask is a {type(mask).__name__}, expected a numpy array"
+    if mask.ndim == 3 and mask.shape[2] == 1:
+        mask = mask[..., 0]
+    if mask.ndim != 2:
+        return f"mask has shape {mask.shape}, expected H×W"
+    if mask.size == 0 or min(mask.shape) < 8:
+        return f"mask is empty or too small ({mask.shape[1]}×{mask.shape[0]} px)"
+    if mask.dtype not in (np.bool_, np.uint8):
+        return f"mask dtype is {mask.dtype}, expected bool or uint8"
+    return None
+
+
+def _as_bool(mask: np.ndarray) -> np.ndarray:
+    if mask.ndim == 3:
+        mask = mask[..., 0]
+    return mask > 127 if mask.dtype == np.uint8 else mask.astype(bool)
+
+
+def _fill_small_holes(m: np.ndarray, max_area: int) -> np.ndarray:
+    inv = (~m).astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(inv, connectivity=4)
+    small = np.zeros(n, bool)
+    small[1:] = stats[1:, cv2.CC_STAT_AREA] <= max_area
+    # A hole touching the border is background, not a hole.
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    small[border] = False
+    return m | small[labels]
+
+
+def _skeleton(m: np.ndarray) -> np.ndarray:
+    return skeletonize(m)
+
+
+def _graph(skel: np.ndarray) -> tuple[np.ndarray, np.ndarray, sparse.csr_matrix]:
+    """Skeleton → (ys, xs, symmetric adjacency) with diagonal links dropped where a 4-path exists."""
+    ys, xs = np.nonzero(skel)
+    n = len(ys)
+    h, w = skel.shape
+    idx = np.full((h + 2, w + 2), -1, np.int64)
+    idx[ys + 1, xs + 1] = np.arange(n)
+    rows, cols = [], []
+    for dy, dx in _OFFSETS_HALF:
+        nb = idx[ys + 1 + dy, xs + 1 + dx]
+        ok = nb >= 0
+        if dy and dx:
+            ok &= (idx[ys + 1 + dy, xs + 1] < 0) & (idx[ys + 1, xs + 1 + dx] < 0)
+        rows.append(np.nonzero(ok)[0])
+        cols.append(nb[ok])
+    r = np.concatenate(rows)
+    c = np.concatenate(cols)
+    data = np.ones(2 * len(r), np.int8)
+    adj = sparse.csr_matrix((data, (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n))
+    return ys, xs, adj
+
+
+class _UnionFind:
+    def __init__(self, n: int):
+        self.p = list(range(n))
+
+    def find(self, a: int) -> int:
+        while self.p[a] != a:
+            self.p[a] = self.p[self.p[a]]
+            a = self.p[a]
+        return a
+
+    def union(self, a: int, b: int) -> None:
+        self.p[self.find(a)] = self.find(b)
+
+
+def _walk_cycle(adj: sparse.csr_matrix, nodes: np.ndarray) -> np.ndarray:
+    """Order the pixels of a cycle component by walking it (each pixel has two neighbours in the set)."""
+    inset = set(int(v) for v in nodes)
+    start = int(nodes[0])
+    order = [start]
+    prev, cur = -1, start
+    for _ in range(len(nodes)):
+        nxt = [int(v) for v in adj.indices[adj.indptr[cur]:adj.indptr[cur + 1]] if int(v) in inset and v != prev]
+        nxt = [v for v in nxt if v != start or len(order) == len(nodes)]
+        if not nxt or nxt[0] == start:
+            break
+        prev, cur = cur, nxt[0]
+        order.append(cur)
+    return np.array(order, np.int64)
+
+
+def _resample(points: np.ndarray, spacing: float) -> np.ndarray:
+    """Polyline resampled every `spacing` px of arc length (first and last points kept)."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        return points[:1]
+    n = max(2, int(np.ceil(s[-1] / spacing)) + 1)
+    t = np.linspace(0, s[-1], n)
+    return np.stack([np.interp(t, s, points[:, 0]), np.interp(t, s, points[:, 1])], axis=1)
+
+
+def _end_direction(pts: np.ndarray, at_start: bool, skip: float, window: float) -> np.ndarray:
+    """Unit vector pointing out of the polyline at one end, from the points `skip`…`skip+window` px inside."""
+    p = pts if at_start else pts[::-1]
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    total = s[-1]
+    if total <= 1e-9:
+        return np.array([1.0, 0.0])
+    a = min(skip, total * 0.3)
+    b = min(a + window, total)
+    pa = np.array([np.interp(a, s, p[:, 0]), np.interp(a, s, p[:, 1])])
+    pb = np.array([np.interp(b, s, p[:, 0]), np.interp(b, s, p[:, 1])])
+    d = pa - pb
+    nd = np.linalg.norm(d)
+    if nd < 1e-9:
+        d = p[0] - p[-1]
+        nd = np.linalg.norm(d) + 1e-12
+    return d / nd
+
+
+def _best_pairing(cost: np.ndarray, unpaired: float, max_cost: float, deadline: float) -> list[tuple[int, int]]:
+    """Pairs of ends minimising Σ pair cost + `unpaired`·(#free ends); exhaustive for ≤ 8 ends, else greedy."""
+    n = cost.shape[0]
+    if n <= 8:
+        best: tuple[float, list] = (float("inf"), [])
+
+        def rec(free: list[int], acc: float, pairs: list) -> None:
+            nonlocal best
+            if time.perf_counter() > deadline:
+                raise _Timeout
+            if acc >= best[0]:
+                return
+            if not free:
+                best = (acc, list(pairs))
+                return
+            i, rest = free[0], free[1:]
+            rec(rest, acc + unpaired, pairs)  # i stays free
+            for k, j in enumerate(rest):
+                if cost[i, j] <= max_cost:
+                    pairs.append((i, j))
+                    rec(rest[:k] + rest[k + 1:], acc + cost[i, j], pairs)
+                    pairs.pop()
+
+        rec(list(range(n)), 0.0, [])
+        return best[1]
+    pairs, used = [], set()
+    order = np.dstack(np.unravel_index(np.argsort(cost, axis=None), cost.shape))[0]
+    for i, j in order:
+        if i < j and i not in used and j not in used and cost[i, j] <= min(max_cost, 2 * unpaired):
+            pairs.append((int(i), int(j)))
+            used |= {int(i), int(j)}
+    return pairs
+
+
+def _extend_to_mask_edge(p: np.ndarray, d: np.ndarray, m: np.ndarray, max_len: float) -> np.ndarray:
+    """March from p along unit d while inside mask m (up to max_len px); return the last inside point."""
+    h, w = m.shape
+    last = p
+    for t in np.arange(0.5, max_len + 0.5, 0.5):
+        q = p + d * t
+        xi, yi = int(round(q[0])), int(round(q[1]))
+        if not (0 <= xi < w and 0 <= yi < h) or not m[yi, xi]:
+            break
+        last = q
+    return last
+
+
+def _fit_spline(points: np.ndarray, spacing: float, smoothing: float) -> tuple[np.ndarray, tuple | None, float]:
+    """Smoothing B-spline through ordered points → (points every `spacing` px, tck, length px).
+
+    The input is first resampled evenly (every spacing/2 px), so the spline parameter u (chord length of that
+    resampling) is the arc-length fraction to within the smoothing.
+    """
+    pts = _resample(points, max(1.0, spacing / 2))
+    if len(pts) < 2:
+        return pts, None, 0.0
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 1e-9:
+        return pts[:1], None, 0.0
+    u = s / s[-1]
+    k = min(3, len(pts) - 1)
+    try:
+        tck, _ = splprep([pts[:, 0], pts[:, 1]], u=u, k=k, s=len(pts) * smoothing**2, quiet=2)
+    except Exception:  # FITPACK on a degenerate curve: keep the polyline
+        return _resample(pts, spacing), None, float(s[-1])
+    from scipy.interpolate import splev
+
+    n = max(2, int(np.ceil(s[-1] / spacing)) + 1)
+    out = np.stack(splev(np.linspace(0, 1, n), tck), axis=1)
+    length = float(np.linalg.norm(np.diff(out, axis=0), axis=1).sum())
+    return out, tck, length
+
+
+def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: DloParams | None = None) -> DloResult:
+    """Cable instances of a binary mask (H×W bool, or uint8 0/255); `rgb` (H×W×3 uint8) helps at crossings.
+
+    Returns a DloResult whose instances are sorted by length (longest first); points are px (x, y) at the
+    mask's resolution. elapsed_ms["instances"] is this function's time.
+    """
+    p = params or DloParams()
+    t0 = time.perf_counter()
+    deadline = t0 + p.time_budget_ms / 1e3
+    reason = check_mask(mask)
+    if reason:
+        return DloResult.failure(reason)
+    m = _as_bool(mask)
+    h, w = m.shape
+    frac = float(m.mean())
+    if frac == 0.0:
+        return DloResult.failure("no cable in the image (the mask is empty)")
+    if frac > p.max_mask_fraction:
+        return DloResult.failure(f"mask covers {frac:.0%} of the image: not a cable mask (check the segmentation)")
+    try:
+        result = _extract(m, rgb, p, deadline)
+    except _Timeout:
+        return DloResult.failure(f"cable graph search exceeded its {p.time_budget_ms:.0f} ms budget (mask too noisy)")
+    ms = (time.perf_counter() - t0) * 1e3
+    result.elapsed_ms = {"instances": ms}
+    return result
+
+
+def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: float) -> DloResult:
+    h, w = m.shape
+    dt = cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 5)
+    radius_est = 2.0 * float(dt[m].mean())
+    half = radius_est >= p.half_res_min_radius_px and min(h, w) >= 64
+    if half:
+        work = cv2.resize(m.astype(np.uint8) * 255, (w // 2, h // 2), interpolation=cv2.INTER_AREA) > 100
+    else:
+        work = m
+    work = _fill_small_holes(work, max_area=12 if not half else 4)
+    skel = _skeleton(work)
+    if time.perf_counter() > deadline:
+        raise _Timeout
+    ys, xs, adj = _graph(skel)
+    n = len(ys)
+    if n < 2:
+        return DloResult.failure("no cable in the image (the mask has no centreline)")
+    # Pixel centres of the half-resolution grid map to (2x + 0.5, 2y + 0.5) in the full image.
+    coords = np.stack([xs, ys], axis=1).astype(np.float64)
+    if half:
+        coords = coords * 2.0 + 0.5
+    deg = np.diff(adj.indptr)
+    junction = deg >= 3
+    cxy = np.clip(np.round(coords).astype(int), 0, [w - 1, h - 1])
+    rad_px = dt[cxy[:, 1], cxy[:, 0]]
+
+    # --- segments: the graph without junction pixels ---
+    nj = ~junction
+    sub = adj[nj][:, nj]
+    sub_ids = np.nonzero(nj)[0]
+    n_seg, seg_lab = connected_components(sub, directed=False)
+    # --- junction clusters: connected junction pixels ---
+    jid = np.nonzero(junction)[0]
+    jsub = adj[junction][:, junction]
+    n_j, j_lab = connected_components(jsub, directed=False) if len(jid) else (0, np.zeros(0, int))
+    pix_cluster = np.full(n, -1, np.int64)
+    pix_cluster[jid] = j_lab
+
+    # Order every open segment at once: hop distance from one of its ends, found by one BFS from a virtual
+    # root linked to that end of every segment (distance grows monotonically along a simple path).
+    n_sub = len(sub_ids)
+    sub_deg = np.diff(sub.indptr)
+    is_end = sub_deg <= 1
+    first_end = np.full(n_seg, -1, np.int64)
+    end_ids = np.nonzero(is_end)[0]
+    first_end[seg_lab[end_ids[::-1]]] = end_ids[::-1]
+    open_seg = first_end >= 0
+    starts = first_end[open_seg]
+    root = n_sub
+    ext = sparse.vstack([sparse.hstack([sub, sparse.csr_matrix((n_sub, 1), dtype=sub.dtype)]),
+                         sparse.csr_matrix((np.ones(len(starts), sub.dtype), (np.zeros(len(starts), int), starts)),
+                                           shape=(1, n_sub + 1))]).tocsr()
+    order, _ = breadth_first_order(ext, root, directed=True, return_predecessors=True)
+    hop = np.full(n_sub, np.iinfo(np.int64).max, np.int64)
+    hop[order[1:]] = np.arange(1, len(order))  # BFS order is level-monotone: its rank orders each path
+    by_seg = np.lexsort((hop, seg_lab))
+    bounds = np.searchsorted(seg_lab[by_seg], np.arange(n_seg + 1))
+    segments: list[np.ndarray] = []  # ordered full-graph pixel ids
+    for s_i in range(n_seg):
+        local = by_seg[bounds[s_i]:bounds[s_i + 1]]
+        if not open_seg[s_i] and len(local) > 1:
+            if time.perf_counter() > deadline:
+                raise _Timeout
+            local = _walk_cycle(sub, local)
+        segments.append(sub_ids[local])
+
+    def touching_clusters(pix: int) -> set[int]:
+        nb = adj.indices[adj.indptr[pix]:adj.indptr[pix + 1]]
+        return {int(pix_cluster[v]) for v in nb if pix_cluster[v] >= 0}
+
+    # Segment ends → cluster (or -1 for a free end).
+    seg_pts, seg_len, seg_end_cl = [], [], []
+    for pix in segments:
+        pts = coords[pix]
+        seg_pts.append(pts)
+        seg_len.append(float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0)
+        a = touching_clusters(int(pix[0]))
+        b = touching_clusters(int(pix[-1]))
+        if len(pix) == 1:  # a single pixel between junctions: attach to (up to) two of them
+            cl = sorted(a)
+            seg_end_cl.append([cl[0] if cl else -1, cl[-1] if len(cl) > 1 else -1])
+        else:
+            seg_end_cl.append([min(a) if a else -1, min(b) if b else -1])
+
+    uf = _UnionFind(max(1, n_j))
+    cluster_r = np.zeros(max(1, n_j))
+    if n_j:
+        np.maximum.at(cluster_r, j_lab, rad_px[jid])
+    alive = [True] * len(segments)
+    # Spur pruning and crossing merging.
+    for s_i, (ea, eb) in enumerate(seg_end_cl):
+        L = seg_len[s_i]
+        if (ea < 0) != (eb < 0):
+            cl = ea if ea >= 0 else eb
+            if L < p.spur_factor * cluster_r[cl] + 3:
+                alive[s_i] = False
+        elif ea >= 0 and eb >= 0 and ea != eb:
+            if L < p.merge_factor * max(cluster_r[ea], cluster_r[eb]) + 3:
+                alive[s_i] = False
+                uf.union(ea, eb)
+        elif ea < 0 and eb < 0 and L < p.min_length_px:
+            alive[s_i] = False
+        elif ea >= 0 and ea == eb and L < p.merge_factor * cluster_r[ea] + 3:
+            alive[s_i] = False  # a tiny loop inside a junction (hole in the mask)
+
+    # Ends per merged cluster.
+    ends_at: dict[int, list[tuple[int, int]]] = {}
+    for s_i, (ea, eb) in enumerate(seg_end_cl):
+        if not alive[s_i]:
+            continue
+        for side, cl in ((0, ea), (1, eb)):
+            if cl >= 0:
+                ends_at.setdefault(uf.find(cl), []).append((s_i, side))
+
+    lab = None
+    if rgb is not None and isinstance(rgb, np.ndarray) and rgb.shape[:2] == (h, w) and rgb.dtype == np.uint8:
+        lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
+
+    def end_colour(s_i: int, side: int, length: float) -> np.ndarray | None:
+        if lab is None:
+            return None
+        pts = seg_pts[s_i] if side == 0 else seg_pts[s_i][::-1]
+        take = pts[: max(2, int(length))]
+        xy = np.clip(np.round(take).astype(int), 0, [w - 1, h - 1])
+        return np.median(lab[xy[:, 1], xy[:, 0]], axis=0)
+
+    partner: dict[tuple[int, int], tuple[int, int]] = {}
+    crossings = 0
+    for cl, ends in ends_at.items():
+        if time.perf_counter() > deadline:
+            raise _Timeout
+        if len(ends) < 2:
+            continue
+        r = max(1.0, float(cluster_r[[c for c in range(n_j) if uf.find(c) == cl]].max())) if n_j else 1.0
+        dirs, tips, cols = [], [], []
+        for s_i, side in ends:
+            pts = seg_pts[s_i]
+            d = _end_direction(pts, side == 0, skip=1.0 * r, window=max(8.0, 3.0 * r))
+            dirs.append(d)
+            tips.append(pts[0] if side == 0 else pts[-1])
+            cols.append(end_colour(s_i, side, max(8.0, 4 * r)))
+        k = len(ends)
+        cost = np.full((k, k), np.inf)
+        for i, j in itertools.combinations(range(k), 2):
+            if ends[i][0] == ends[j][0] and len(seg_pts[ends[i][0]]) < 3:
+                continue
+            bend = (1.0 + float(dirs[i] @ dirs[j])) / 2.0
+            chord = tips[j] - tips[i]
+            cn = np.linalg.norm(chord)
+            align = 0.0
+            if cn > 1.0:
+                u = chord / cn
+                align = ((1 - float(dirs[i] @ u)) + (1 + float(dirs[j] @ u))) / 4.0
+            c = bend + 0.5 * align
+            if cols[i] is not None and cols[j] is not None:
+                c += p.colour_weight * min(1.0, float(np.linalg.norm(cols[i] - cols[j])) / 60.0)
+            cost[i, j] = cost[j, i] = c
+        pairs = _best_pairing(cost, p.unpaired_cost, p.max_pair_cost, deadline)
+        if len(pairs) >= 2:
+            crossings += 1
+        for i, j in pairs:
+            partner[ends[i]] = ends[j]
+            partner[ends[j]] = ends[i]
+
+    # Chain segments into paths.
+    visited = [not a for a in alive]
+    paths: list[list[tuple[int, bool]]] = []  # (segment, reversed?)
+
+    def chain(start_seg: int, start_side: int) -> list[tuple[int, bool]]:
+        path = []
+        s_i, side = start_seg, start_side
+        while True:
+            visited[s_i] = True
+            path.append((s_i, side == 1))
+            nxt = partner.get((s_i, 1 - side))
+            if nxt is None or visited[nxt[0]]:
+                return path
+            s_i, side = nxt
+
+    for s_i in range(len(segments)):
+        if visited[s_i]:
+            continue
+        for side in (0, 1):
+            if (s_i, side) not in partner:
+                paths.append(chain(s_i, side))
+                break
+    for s_i in range(len(segments)):  # what is left are closed loops
+        if not visited[s_i]:
+            paths.append(chain(s_i, 0))
+
+    polylines = []
+    for path in paths:
+        pts = np.concatenate([seg_pts[s][::-1] if rev else seg_pts[s] for s, rev in path], axis=0)
+        if len(pts) >= 2:
+            polylines.append(pts)
+
+    polylines = _bridge_gaps(polylines, dt, p, deadline)
+
+    instances = []
+    for pts in polylines:
+        if time.perf_counter() > deadline:
+            raise _Timeout
+        pts = _resample(pts, 1.0)
+        xy = np.clip(np.round(pts).astype(int), 0, [w - 1, h - 1])
+        r = float(np.median(dt[xy[:, 1], xy[:, 0]]))
+        for at_start in (True, False):
+            d = _end_direction(pts, at_start, skip=0.0, window=max(6.0, 3 * r))
+            end = pts[0] if at_start else pts[-1]
+            tip = _extend_to_mask_edge(end, d, m, max_len=3 * r + 2)
+            if np.linalg.norm(tip - end) > 0.25:
+                ext = np.stack([end + d * t for t in np.arange(0.0, np.linalg.norm(tip - end), 1.0)[1:]] + [tip])
+                pts = np.concatenate([ext[::-1], pts]) if at_start else np.concatenate([pts, ext])
+        out, tck, length = _fit_spline(pts, p.spacing_px, p.smoothing_px)
+        if length < p.min_length_px or len(out) < 2:
+            continue
+        instances.append(CableInstance(points=out, radius_px=r, tck=tck, length_px=length))
+    instances.sort(key=lambda c: -c.length_px)
+    if not instances:
+        return DloResult.failure("no cable in the image (no centreline longer than "
+                                 f"{p.min_length_px:.0f} px)", mask=(m * 255).astype(np.uint8))
+    return DloResult(ok=True, instances=instances, mask=(m * 255).astype(np.uint8), crossings=crossings)
+
+
+def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, p: DloParams, deadline: float) -> list[np.ndarray]:
+    """Join free ends of different paths that face each other across a small gap (greedy, cheapest first)."""
+    if len(polylines) < 2:
+        return polylines
+    cos_max = np.cos(np.radians(p.gap_max_angle_deg))
+    h, w = dt.shape
+    lines: list[np.ndarray | None] = list(polylines)
+
+    def ends_of(li: int) -> list[tuple]:
+        pl = lines[li]
+        xy = np.clip(np.round(pl).astype(int), 0, [w - 1, h - 1])
+        r = float(np.median(dt[xy[:, 1], xy[:, 0]]))
+        return [(li, at_start, pl[0] if at_start else pl[-1],
+                 _end_direction(pl, at_start, skip=r, window=max(8.0, 4 * r)), r) for at_start in (True, False)]
+
+    ends = {li: ends_of(li) for li in range(len(lines))}
+    for _ in range(len(lines)):
+        if time.perf_counter() > deadline:
+            raise _Timeout
+        flat = [e for li in ends for e in ends[li]]
+        pts = np.array([e[2] for e in flat])
+        rs = np.array([e[4] for e in flat])
+        dmat = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+        reach = p.gap_factor * np.maximum(rs[:, None], rs[None]) + 6
+        best = None
+        for a, b in zip(*np.nonzero(np.triu(dmat <= reach, 1))):
+            la, _, pa, da, ra = flat[a]
+            lb, _, pb, db, rb = flat[b]
+            dist = dmat[a, b]
+            if la == lb or dist < 1e-6:
+                continue
+            gap = pb - pa
+            # Each end must face the other (ahead of it, within about a width of its tangent line), the two
+            # tangents must be nearly anti-parallel, and the widths similar.
+            along_a, along_b = float(gap @ da), float(-gap @ db)
+            lat_a = abs(float(gap[0] * da[1] - gap[1] * da[0]))
+            lat_b = abs(float(gap[0] * db[1] - gap[1] * db[0]))
+            lat_max = 1.5 * max(ra, rb) + 2.0
+            if min(along_a, along_b) < -max(ra, rb) or max(lat_a, lat_b) > lat_max:
+                continue
+            if float(-da @ db) < cos_max or abs(ra - rb) > 0.5 * max(ra, rb) + 1.5:
+                continue
+            c = dist + 2.0 * (lat_a + lat_b)
+            if best is None or c < best[0]:
+                best = (c, a, b)
+        if best is None:
+            break
+        _, a, b = best
+        la, sa = flat[a][0], flat[a][1]
+        lb, sb = flat[b][0], flat[b][1]
+        first = lines[la] if not sa else lines[la][::-1]  # ends at the gap
+        second = lines[lb] if sb else lines[lb][::-1]  # starts at the gap
+        lines[la] = np.concatenate([first, second], axis=0)
+        lines[lb] = None
+        del ends[lb]
+        ends[la] = ends_of(la)
+    return [pl for pl in lines if pl is not None]
+
+
+def perceive_dlo(rgb: np.ndarray, segmenter: Any = None, method: str = "learned",
+                 params: DloParams | None = None) -> DloResult:
+    """Image → mask (`perception.segment`) → cable instances; elapsed_ms = {segment, instances, total}."""
+    from perception.segment import segment
+
+    t0 = time.perf_counter()
+    seg = segment(rgb, method=method, segmenter=segmenter)
+    t1 = time.perf_counter()
+    if not seg.ok:
+        return DloResult.failure(seg.reason or "segmentation failed",
+                                 elapsed_ms={"segment": (t1 - t0) * 1e3, "instances": 0.0, "total": (t1 - t0) * 1e3})
+    res = extract_instances(seg.mask, rgb, params)
+    t2 = time.perf_counter()
+    res.mask = seg.mask
+    res.elapsed_ms = {"segment": (t1 - t0) * 1e3, "instances": (t2 - t1) * 1e3, "total": (t2 - t0) * 1e3}
+    return res

@@ -1,0 +1,153 @@
+"""Cable foreground masks from RGB images: a learned segmenter (models.CableUNet) and a classical one.
+
+Both take an H×W×3 uint8 RGB image and return a `SegmentationResult` whose mask is H×W uint8 {0, 255}; a bad
+image (None, wrong shape or dtype, empty, constant colour such as all-white, NaN) gives ok=False with a reason.
+
+- Learned: the compact U-Net trained by `cell train segmentation` on procedural scenes (+ sim renders). It runs at
+  a working resolution whose longer side is `work_side` px (320 for a 640×480 photo: cables 3–10 px wide there,
+  as in training) and its probability map is resized back bilinearly before the 0.5 threshold.
+- Classical: for plain backgrounds. The background is estimated by a median filter wider than any cable, and a
+  pixel is foreground when its colour (Lab) is far from that background; the threshold adapts to the image (Otsu
+  on the distance, floored); thin elongated components survive, blobs and specks are removed.
+
+Which one runs is chosen by name (`segment(rgb, method=…)`), e.g. from the cell config's perception section.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import cv2
+import numpy as np
+
+from perception.types import SegmentationResult
+
+
+def check_image(rgb: Any) -> str | None:
+    """None if `rgb` is a usable H×W×3 uint8 image, else a one-line reason."""
+    if rgb is None:
+        return "no image"
+    if not isinstance(rgb, np.ndarray):
+        return f"image is a {type(rgb).__name__}, expected a numpy array"
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        return f"image has shape {rgb.shape}, expected H×W×3"
+    if rgb.shape[0] < 16 or rgb.shape[1] < 16:
+        return f"image is empty or too small ({rgb.shape[1]}×{rgb.shape[0]} px, need ≥ 16×16)"
+    if rgb.dtype != np.uint8:
+        if np.issubdtype(rgb.dtype, np.floating) and not np.isfinite(rgb).all():
+            return "image contains NaN or infinite values"
+        return f"image dtype is {rgb.dtype}, expected uint8"
+    lo, hi = rgb.min(axis=(0, 1)), rgb.max(axis=(0, 1))
+    if int((hi.astype(int) - lo.astype(int)).max()) <= 2:
+        return f"image is blank (constant colour {tuple(int(v) for v in lo)})"
+    return None
+
+
+def _clean(mask: np.ndarray, min_area: int, min_elongation: float) -> np.ndarray:
+    """Drop components smaller than `min_area` px or less elongated (length²/area) than `min_elongation`."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    keep = np.zeros(n, bool)
+    for i in range(1, n):
+        area = stats[i, cv2.CC_STAT_AREA]
+        if area < min_area:
+            continue
+        w, h = stats[i, cv2.CC_STAT_WIDTH], stats[i, cv2.CC_STAT_HEIGHT]
+        # A cable's bounding-box diagonal is long relative to its area / diagonal (its width).
+        diag = float(np.hypot(w, h))
+        if diag * diag / area < min_elongation:
+            continue
+        keep[i] = True
+    return (keep[labels] * 255).astype(np.uint8)
+
+
+def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_contrast: float = 12.0,
+                      min_area_px: int = 60) -> SegmentationResult:
+    """Cables as thin structures that differ in colour from the local background (plain-ish backgrounds).
+
+    max_cable_width_px: widest cable expected (full-resolution px); sets the background filter size.
+    min_contrast: the least Lab distance (ΔE-like units) counted as foreground.
+    """
+    t0 = time.perf_counter()
+    reason = check_image(rgb)
+    if reason:
+        return SegmentationResult.failure(reason, "classical")
+    h, w = rgb.shape[:2]
+    scale = min(1.0, 320.0 / max(h, w))
+    small = cv2.resize(rgb, (max(16, int(w * scale)), max(16, int(h * scale))), interpolation=cv2.INTER_AREA)
+    lab = cv2.cvtColor(small, cv2.COLOR_RGB2LAB).astype(np.float32)
+    k = int(max_cable_width_px * scale * 2) | 1
+    k = max(5, k)
+    bg = np.stack([cv2.medianBlur(np.ascontiguousarray(cv2.cvtColor(small, cv2.COLOR_RGB2LAB)[..., c]), k)
+                   for c in range(3)], axis=-1).astype(np.float32)
+    dist = np.linalg.norm((lab - bg) * np.float32([0.6, 1.0, 1.0]), axis=-1)
+    d8 = np.clip(dist * 4, 0, 255).astype(np.uint8)
+    otsu, _ = cv2.threshold(d8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    thr = max(min_contrast, otsu / 4.0)
+    fg = (dist > thr).astype(np.uint8) * 255
+    fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    fg = _clean(fg, max(4, int(min_area_px * scale * scale)), min_elongation=6.0)
+    mask = cv2.resize(fg, (w, h), interpolation=cv2.INTER_LINEAR)
+    mask = np.where(mask > 127, 255, 0).astype(np.uint8)
+    return SegmentationResult(ok=True, mask=mask, method="classical", elapsed_ms=(time.perf_counter() - t0) * 1e3)
+
+
+class LearnedSegmenter:
+    """The trained CableUNet as a callable: `LearnedSegmenter()(rgb) → SegmentationResult`.
+
+    model: a `models.CableUNet` (or None → the weights shipped with the package). work_side: the working
+    resolution's longer side in px. threshold: probability for foreground. threads: torch CPU threads.
+    The model is passed in (no global state); loading the default weights happens once per instance.
+    """
+
+    def __init__(self, model: Any = None, work_side: int = 320, threshold: float = 0.5, threads: int | None = None,
+                 min_area_px: int = 40):
+        import torch
+
+        if model is None:
+            from models.weights import load_segmenter
+
+            model, self.meta = load_segmenter()
+        else:
+            self.meta = {}
+        self.model = model.eval()
+        self.work_side = int(work_side)
+        self.threshold = float(threshold)
+        self.min_area_px = int(min_area_px)
+        if threads:
+            torch.set_num_threads(int(threads))
+
+    def __call__(self, rgb: np.ndarray) -> SegmentationResult:
+        import torch
+
+        t0 = time.perf_counter()
+        reason = check_image(rgb)
+        if reason:
+            return SegmentationResult.failure(reason, "learned")
+        h, w = rgb.shape[:2]
+        scale = self.work_side / max(h, w)
+        sw, sh = max(16, int(round(w * scale))), max(16, int(round(h * scale)))
+        small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA)
+        x = torch.from_numpy(np.ascontiguousarray(small)).permute(2, 0, 1)[None].float().div_(255.0)
+        with torch.inference_mode():
+            logits = self.model(x)[0, 0].numpy()
+        prob_small = 1.0 / (1.0 + np.exp(-logits))
+        prob = cv2.resize(prob_small, (w, h), interpolation=cv2.INTER_LINEAR)
+        mask = (prob > self.threshold).astype(np.uint8) * 255
+        mask = _clean(mask, self.min_area_px, min_elongation=0.0)
+        return SegmentationResult(ok=True, mask=mask, method="learned", probability=prob.astype(np.float32),
+                                  elapsed_ms=(time.perf_counter() - t0) * 1e3)
+
+
+def segment(rgb: np.ndarray, method: str = "learned", segmenter: LearnedSegmenter | None = None,
+            **kwargs) -> SegmentationResult:
+    """Cable mask by `method` ("learned" | "classical"); `segmenter` reuses a loaded LearnedSegmenter."""
+    if method == "classical":
+        return segment_classical(rgb, **kwargs)
+    if method == "learned":
+        try:
+            seg = segmenter if segmenter is not None else LearnedSegmenter(**kwargs)
+        except (FileNotFoundError, ValueError) as e:
+            return SegmentationResult.failure(f"learned segmenter unavailable: {e}", "learned")
+        return seg(rgb)
+    return SegmentationResult.failure(f"unknown segmentation method {method!r} (use 'learned' or 'classical')")

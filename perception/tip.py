@@ -1,0 +1,173 @@
+"""Cable tip pose and the tip corrections of seed 001 §V (eqs. 5–6), for the DLO-in-hole skills.
+
+Frames and units: `g` is the gripper (TCP) frame; T_grip_cam (4×4) maps gripper-camera coordinates (OpenCV axes)
+to the gripper frame; metres and radians; pixels (x column, y row).
+
+- `select_tip`: the tip is the cable endpoint farthest along an image direction — the paper takes the endpoint
+  with the minimum row in the gripper camera (`toward=(0, -1)`) and the minimum column in the side camera
+  (`toward=(-1, 0)`); its direction is the spline's end tangent pointing out of the cable.
+- `gripper_camera_correction` (Fig. 5): the tip pixel is back-projected onto the plane at the fixed depth
+  `depth_m` in front of the gripper camera (the cable hangs from the fingers, so its depth is the static camera–
+  gripper distance) and expressed in the gripper frame: (x_t, y_t). dx = x_t − x_g and dy = y_t − y_g with the
+  gripper origin x_g = y_g = 0. α is the rotation about z_g that turns the observed tip direction (in the x_g–y_g
+  plane) onto the wanted one (the hole's approach direction expressed in the gripper frame).
+- `side_camera_correction` (Fig. 6): the side camera is not calibrated; its pixels are scaled to metres by the
+  known grasped length L (from the 3D model at grasp time): s = L / (image arc length from grasp to tip). The
+  offset of the tip from the grasp point, mapped to gripper axes by the camera's nominal axis alignment, gives
+  dz (along z_g); β is the rotation about y_g that turns the observed tip direction (x_g–z_g plane) onto the
+  wanted one.
+- `tip_frame` (eqs. 5–6): the corrected target frame of the insertion, T_grip_tip = [R_z(α) R_y(β) | (dx, dy,
+  dz)], and `gripper_goal_for_tip` the gripper pose that puts that tip frame on a goal frame (e.g. the hole).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.types import CableInstance, GripperCorrection, SideCorrection, TipEstimate
+
+
+def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(tip point px, unit direction px pointing out of the cable) at one end of an instance.
+
+    The direction is the chord over the last `tangent_window_px` px of the spline (default max(8, 3·radius)):
+    less noisy than the analytic derivative at the clamped end.
+    """
+    win = tangent_window_px if tangent_window_px is not None else max(8.0, 3.0 * instance.radius_px)
+    L = max(instance.length_px, 1e-6)
+    f = min(0.5, win / L)
+    u_tip, u_in = (0.0, f) if at_start else (1.0, 1.0 - f)
+    p = instance.sample(np.array([u_tip, u_in]))
+    d = p[0] - p[1]
+    n = np.linalg.norm(d)
+    if n < 1e-9:
+        t = instance.tangent(u_tip)
+        d = -t if at_start else t
+        n = np.linalg.norm(d)
+    return p[0], d / max(n, 1e-12)
+
+
+def select_tip(instances: list[CableInstance], toward: tuple[float, float] = (0.0, -1.0),
+               instance_index: int | None = None) -> TipEstimate:
+    """The endpoint farthest along `toward` (px direction; (0, −1) = minimum row) and its outward direction.
+
+    instance_index: restrict to one instance (e.g. the grasped cable); None = search all endpoints.
+    """
+    if not instances:
+        return TipEstimate(ok=False, reason="no cable instance to take a tip from")
+    t = np.asarray(toward, float)
+    if not np.isfinite(t).all() or np.linalg.norm(t) < 1e-9:
+        return TipEstimate(ok=False, reason=f"toward={toward!r} is not a direction")
+    idxs = range(len(instances)) if instance_index is None else [instance_index]
+    best = None
+    for i in idxs:
+        if not 0 <= i < len(instances):
+            return TipEstimate(ok=False, reason=f"instance_index {i} out of range (have {len(instances)})")
+        for at_start in (True, False):
+            p, d = tip_of(instances[i], at_start)
+            score = float(p @ t)
+            if best is None or score > best[0]:
+                best = (score, p, d, i)
+    _, p, d, i = best
+    return TipEstimate(ok=True, point_px=p, direction_px=d, instance_index=i)
+
+
+def _signed_angle(a: np.ndarray, b: np.ndarray, axis: np.ndarray) -> float:
+    """Signed angle (rad) rotating vector a onto b about `axis` (right-hand rule), both projected ⟂ axis."""
+    axis = axis / np.linalg.norm(axis)
+    a = a - (a @ axis) * axis
+    b = b - (b @ axis) * axis
+    return float(np.arctan2(np.cross(a, b) @ axis, a @ b))
+
+
+def backproject_at_depth(px: np.ndarray, K: np.ndarray, depth_m: float) -> np.ndarray:
+    """Pixel(s) (…×2) → camera-frame point(s) (…×3, m) on the plane z_cam = depth_m."""
+    px = np.asarray(px, float)
+    K = np.asarray(K, float)
+    x = (px[..., 0] - K[0, 2]) / K[0, 0]
+    y = (px[..., 1] - K[1, 2]) / K[1, 1]
+    return np.stack([x * depth_m, y * depth_m, np.full_like(x, depth_m)], axis=-1)
+
+
+def gripper_camera_correction(tip: TipEstimate, K: np.ndarray, T_grip_cam: np.ndarray, depth_m: float,
+                              wanted_dir_g: tuple[float, float, float] = (0.0, 1.0, 0.0)) -> GripperCorrection:
+    """dx, dy (m) and α (rad) of seed 001 §V from the tip seen by the gripper camera.
+
+    tip: from `select_tip` on the gripper-camera image. K: 3×3 px. T_grip_cam: 4×4 gripper←camera.
+    depth_m: fixed depth of the cable plane along the camera's optical axis (m). wanted_dir_g: the direction
+    the tip must point, in the gripper frame (the hole's approach direction); only its x_g–y_g part matters.
+    """
+    if not tip.ok:
+        return GripperCorrection(ok=False, reason=tip.reason)
+    if not np.isfinite(depth_m) or depth_m <= 0:
+        return GripperCorrection(ok=False, reason=f"depth_m must be a positive distance (got {depth_m})")
+    T = np.asarray(T_grip_cam, float)
+    p_cam = backproject_at_depth(tip.point_px, K, depth_m)
+    q_cam = backproject_at_depth(tip.point_px + tip.direction_px * 10.0, K, depth_m)
+    p_g = T[:3, :3] @ p_cam + T[:3, 3]
+    q_g = T[:3, :3] @ q_cam + T[:3, 3]
+    d_g = q_g - p_g
+    alpha = _signed_angle(d_g, np.asarray(wanted_dir_g, float), np.array([0.0, 0.0, 1.0]))
+    return GripperCorrection(ok=True, dx=float(p_g[0]), dy=float(p_g[1]), alpha=alpha, tip_g=p_g)
+
+
+def side_camera_correction(tip: TipEstimate, grasp_px: np.ndarray, grasped_length_m: float,
+                           image_path_px: float | None = None,
+                           image_axes_g: np.ndarray = ((1.0, 0.0, 0.0), (0.0, 0.0, -1.0)),
+                           wanted_dir_g: tuple[float, float, float] = (0.0, 0.0, -1.0)) -> SideCorrection:
+    """dz (m) and β (rad) of seed 001 §V from the uncalibrated side camera.
+
+    tip: from `select_tip` on the side image. grasp_px: pixel of the grasp point (where the cable leaves the
+    fingers). grasped_length_m: cable length from the grasp to the tip (m, from the 3D model). image_path_px:
+    the image arc length between them along the spline (px; default: the straight distance). image_axes_g: the
+    gripper-frame unit vectors of the image's +x (right) and +y (down) directions — the camera's nominal
+    mounting (default: right = +x_g, down = −z_g). wanted_dir_g: the tip direction wanted, gripper frame.
+    """
+    if not tip.ok:
+        return SideCorrection(ok=False, reason=tip.reason)
+    g = np.asarray(grasp_px, float)
+    if not np.isfinite(g).all():
+        return SideCorrection(ok=False, reason="grasp_px contains NaN")
+    if not np.isfinite(grasped_length_m) or grasped_length_m <= 0:
+        return SideCorrection(ok=False, reason=f"grasped_length_m must be positive (got {grasped_length_m})")
+    path = float(image_path_px) if image_path_px is not None else float(np.linalg.norm(tip.point_px - g))
+    if path < 1.0:
+        return SideCorrection(ok=False, reason="tip and grasp point coincide in the side image")
+    s = grasped_length_m / path  # metres per pixel at the cable
+    A = np.asarray(image_axes_g, float)  # rows: image x, image y → gripper frame
+    offset_g = s * ((tip.point_px - g) @ A)
+    d_g = tip.direction_px @ A
+    beta = _signed_angle(d_g, np.asarray(wanted_dir_g, float), np.array([0.0, 1.0, 0.0]))
+    return SideCorrection(ok=True, dz=float(offset_g[2]), beta=beta, metres_per_px=s)
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rot_y(b: float) -> np.ndarray:
+    c, s = np.cos(b), np.sin(b)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def tip_frame(dx: float, dy: float, dz: float, alpha: float = 0.0, beta: float = 0.0) -> np.ndarray:
+    """Eqs. (5)–(6): T_grip_tip (4×4), the insertion target frame in the gripper frame.
+
+    Position (x_g, y_g, z_g) + (dx, dy, dz) with the gripper origin at 0; orientation R_z(α) R_y(β), so that a
+    gripper goal R'_g = R_g R_z(α) R_y(β) (eq. 6) turns the tip onto the wanted direction.
+    """
+    T = np.eye(4)
+    T[:3, :3] = rot_z(alpha) @ rot_y(beta)
+    T[:3, 3] = [dx, dy, dz]
+    return T
+
+
+def gripper_goal_for_tip(T_base_goal: np.ndarray, dx: float, dy: float, dz: float) -> np.ndarray:
+    """The gripper pose (4×4, base frame) that puts the tip (at offset (dx, dy, dz) in the gripper frame) on the
+    goal frame's origin, keeping the goal's orientation for the gripper: T_base_grip = T_base_goal · T(−d).
+    With the orientation correction, pass T_base_goal already rotated as in eq. (6)."""
+    T = np.array(T_base_goal, float)
+    out = T.copy()
+    out[:3, 3] = T[:3, 3] - T[:3, :3] @ np.array([dx, dy, dz])
+    return out

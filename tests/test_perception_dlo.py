@@ -1,0 +1,158 @@
+"""perception.dlo on drawn masks with known centrelines: recovery, crossings, bad and noisy masks."""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from perception.dlo import DloParams, extract_instances
+
+
+def _curve(kind: str, n: int = 400) -> np.ndarray:
+    t = np.linspace(0, 1, n)
+    if kind == "arc":
+        a = np.pi * (0.15 + 0.7 * t)
+        return np.stack([320 + 200 * np.cos(a), 420 - 200 * np.sin(a)], axis=1)
+    if kind == "s":
+        return np.stack([80 + 480 * t, 240 + 90 * np.sin(2 * np.pi * t)], axis=1)
+    if kind == "diag1":
+        return np.stack([100 + 440 * t, 60 + 360 * t], axis=1)
+    if kind == "diag2":
+        return np.stack([100 + 440 * t, 420 - 360 * t], axis=1)
+    raise ValueError(kind)
+
+
+def _draw(curves, width=9, shape=(480, 640)) -> np.ndarray:
+    m = np.zeros(shape, np.uint8)
+    for c in curves:
+        cv2.polylines(m, [np.round(c * 16).astype(np.int32).reshape(-1, 1, 2)], False, 255, width, cv2.LINE_8, 4)
+    return m
+
+
+def _dist_to_curve(pts: np.ndarray, curve: np.ndarray) -> np.ndarray:
+    """Distance of each point to a densely sampled polyline."""
+    d = np.linalg.norm(pts[:, None, :] - curve[None], axis=2)
+    return d.min(axis=1)
+
+
+@pytest.mark.parametrize("kind", ["arc", "s"])
+def test_a_drawn_spline_is_recovered(kind):
+    curve = _curve(kind)
+    res = extract_instances(_draw([curve]))
+    assert res.ok, res.reason
+    assert len(res.instances) == 1
+    inst = res.instances[0]
+    # Interior points: on the drawn centreline. (The ends are extended to where the mask ends, which for this
+    # round-capped stroke is one half-width past the drawn centreline's ends.)
+    err = _dist_to_curve(inst.points[2:-2], curve)
+    assert err.mean() < 1.0 and err.max() < 2.0
+    # Endpoints: at the drawn ends, within about the half-width of the stroke.
+    ends = inst.endpoints
+    d_direct = np.linalg.norm(ends - curve[[0, -1]], axis=1).max()
+    d_swapped = np.linalg.norm(ends - curve[[-1, 0]], axis=1).max()
+    assert min(d_direct, d_swapped) < 6.0
+    assert inst.radius_px == pytest.approx(4.5, abs=1.0)
+    length = np.linalg.norm(np.diff(curve, axis=0), axis=1).sum()
+    assert inst.length_px == pytest.approx(length, rel=0.05)
+    # Points are ordered along the cable and evenly spaced.
+    steps = np.linalg.norm(np.diff(inst.points, axis=0), axis=1)
+    assert steps.max() < 6.0 and steps.min() > 2.0
+
+
+def test_two_crossing_cables_stay_two_instances():
+    c1, c2 = _curve("diag1"), _curve("diag2")
+    res = extract_instances(_draw([c1, c2]))
+    assert res.ok, res.reason
+    assert len(res.instances) == 2
+    assert res.crossings == 1
+    # Each instance follows one of the two lines along its whole length (no switching at the crossing).
+    for inst in res.instances:
+        e1 = _dist_to_curve(inst.points[2:-2], c1).max()
+        e2 = _dist_to_curve(inst.points[2:-2], c2).max()
+        assert min(e1, e2) < 4.0, (e1, e2)
+    assert {np.argmin([_dist_to_curve(i.points, c).max() for c in (c1, c2)]) for i in res.instances} == {0, 1}
+
+
+def test_shallow_crossing_of_curved_cables():
+    t = np.linspace(0, 1, 400)
+    c1 = np.stack([60 + 520 * t, 240 + 120 * np.sin(np.pi * t) - 60], axis=1)
+    c2 = np.stack([60 + 520 * t, 300 - 120 * np.sin(np.pi * t) + 30], axis=1)
+    res = extract_instances(_draw([c1, c2], width=8))
+    assert res.ok and len(res.instances) == 2
+    for inst in res.instances:
+        assert min(_dist_to_curve(inst.points[2:-2], c).max() for c in (c1, c2)) < 4.0
+
+
+def test_colour_helps_at_a_crossing_but_is_optional():
+    c1, c2 = _curve("diag1"), _curve("diag2")
+    rgb = np.full((480, 640, 3), 230, np.uint8)
+    for c, col in ((c1, (200, 30, 30)), (c2, (30, 30, 200))):
+        cv2.polylines(rgb, [np.round(c).astype(np.int32).reshape(-1, 1, 2)], False, col, 9)
+    res = extract_instances(_draw([c1, c2]), rgb)
+    assert res.ok and len(res.instances) == 2
+
+
+def test_a_gap_in_the_mask_is_bridged():
+    curve = _curve("s")
+    m = _draw([curve])
+    m[:, 318:324] = 0  # a 6 px occlusion across the cable
+    res = extract_instances(m)
+    assert res.ok and len(res.instances) == 1
+
+
+def test_separate_cables_and_specks():
+    m = _draw([_curve("arc")[:150], _curve("diag2")[250:]])
+    m[10:13, 10:13] = 255  # a speck, not a cable
+    res = extract_instances(m)
+    assert res.ok and len(res.instances) == 2
+
+
+@pytest.mark.parametrize(
+    "mask, words",
+    [
+        (None, "no mask"),
+        (np.zeros((480, 640), np.uint8), "no cable"),
+        (np.full((480, 640), 255, np.uint8), "not a cable mask"),
+        (np.zeros((480, 640), np.float32), "dtype"),
+        (np.zeros((0, 0), np.uint8), "empty"),
+        (np.zeros((4, 480, 640), np.uint8), "shape"),
+        ([[0, 1], [1, 0]], "numpy array"),
+    ],
+)
+def test_bad_masks_give_failures_with_reasons(mask, words):
+    res = extract_instances(mask)
+    assert not res.ok
+    assert words in res.reason
+
+
+def test_noisy_masks_never_crash_and_stay_fast():
+    rng = np.random.default_rng(3)
+    for i in range(12):
+        m = _draw([_curve("s"), _curve("diag1")])
+        noise = rng.random(m.shape) < rng.uniform(0.001, 0.08)
+        m[noise] = 255 - m[noise]  # salt and pepper, holes inside the cable too
+        if i % 3 == 0:
+            blobs = cv2.GaussianBlur(rng.random(m.shape).astype(np.float32), (0, 0), 4)
+            m[blobs > np.quantile(blobs, 0.9)] = 255
+        t0 = time.perf_counter()
+        res = extract_instances(m)
+        assert time.perf_counter() - t0 < 2.0
+        assert res.ok or res.reason
+
+
+def test_time_budget_turns_into_a_failure():
+    m = _draw([_curve("s"), _curve("diag1"), _curve("diag2"), _curve("arc")])
+    res = extract_instances(m, params=DloParams(time_budget_ms=0.0))
+    assert not res.ok and "budget" in res.reason
+
+
+def test_spline_sampling_and_tangent():
+    res = extract_instances(_draw([_curve("diag1")]))
+    inst = res.instances[0]
+    mid = inst.sample(np.array([0.5]))[0]
+    assert np.linalg.norm(mid - np.array([320, 240])) < 3.0
+    t = inst.tangent(0.5)
+    assert abs(abs(t @ (np.array([440, 360]) / np.hypot(440, 360))) - 1) < 1e-3

@@ -1,0 +1,91 @@
+"""perception.tip: tip selection and the seed 001 §V corrections on geometry with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from perception.tip import (
+    gripper_camera_correction,
+    gripper_goal_for_tip,
+    rot_y,
+    rot_z,
+    select_tip,
+    side_camera_correction,
+    tip_frame,
+)
+from perception.types import CableInstance, TipEstimate
+
+K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+
+
+def _inst(points) -> CableInstance:
+    pts = np.asarray(points, float)
+    return CableInstance(points=pts, radius_px=3.0, length_px=float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()))
+
+
+def test_tip_is_the_endpoint_with_the_minimum_row_and_points_out_of_the_cable():
+    t = np.linspace(0, 1, 50)
+    inst = _inst(np.stack([300 + 40 * t, 400 - 300 * t], axis=1))  # runs upward
+    tip = select_tip([inst])
+    assert tip.ok
+    np.testing.assert_allclose(tip.point_px, [340, 100], atol=1e-6)
+    np.testing.assert_allclose(tip.direction_px, np.array([40, -300]) / np.hypot(40, 300), atol=1e-6)
+    left = select_tip([inst], toward=(-1, 0))  # side camera: the minimum column
+    np.testing.assert_allclose(left.point_px, [300, 400], atol=1e-6)
+    assert not select_tip([]).ok
+    assert not select_tip([inst], toward=(0, 0)).ok
+    assert not select_tip([inst], instance_index=3).ok
+
+
+def test_gripper_camera_correction_recovers_the_tip_offset_and_angle():
+    # Camera 0.12 m behind the gripper origin along z_g, looking along +z_g, image x = x_g, image y = y_g.
+    T_grip_cam = np.eye(4)
+    T_grip_cam[:3, 3] = [0.0, 0.0, -0.12]
+    depth = 0.12  # the cable lies in the plane z_g = 0
+    tip_g = np.array([0.004, -0.015, 0.0])
+    direction_g = np.array([np.sin(0.1), -np.cos(0.1), 0.0])  # 0.1 rad off −y_g
+    p = K @ (tip_g - T_grip_cam[:3, 3])
+    q = K @ (tip_g + 0.01 * direction_g - T_grip_cam[:3, 3])
+    px, qx = p[:2] / p[2], q[:2] / q[2]
+    tip = TipEstimate(ok=True, point_px=px, direction_px=(qx - px) / np.linalg.norm(qx - px))
+    corr = gripper_camera_correction(tip, K, T_grip_cam, depth, wanted_dir_g=(0.0, -1.0, 0.0))
+    assert corr.ok
+    assert corr.dx == pytest.approx(0.004, abs=1e-9)
+    assert corr.dy == pytest.approx(-0.015, abs=1e-9)
+    # Rotating the observed direction by α about z_g gives the wanted one.
+    assert rot_z(corr.alpha) @ direction_g == pytest.approx(np.array([0.0, -1.0, 0.0]), abs=1e-9)
+    assert corr.alpha == pytest.approx(-0.1, abs=1e-9)
+    bad = gripper_camera_correction(tip, K, T_grip_cam, float("nan"))
+    assert not bad.ok and "depth" in bad.reason
+    assert not gripper_camera_correction(TipEstimate(ok=False, reason="no cable"), K, T_grip_cam, 0.1).ok
+
+
+def test_side_camera_correction_scales_by_the_grasped_length():
+    # Side view: image right = +x_g, image down = −z_g; 0.5 mm per pixel; the tip 8 mm below the gripper's
+    # x axis and 40 mm out along it, pointing 5° downward.
+    s = 0.0005
+    grasp = np.array([100.0, 200.0])
+    tip_px = grasp + np.array([0.040, 0.008]) / s
+    d = np.array([np.cos(np.radians(5)), np.sin(np.radians(5))])
+    tip = TipEstimate(ok=True, point_px=tip_px, direction_px=d)
+    L = float(np.linalg.norm(tip_px - grasp)) * s
+    corr = side_camera_correction(tip, grasp, L, wanted_dir_g=(1.0, 0.0, 0.0))
+    assert corr.ok
+    assert corr.metres_per_px == pytest.approx(s)
+    assert corr.dz == pytest.approx(-0.008, abs=1e-9)
+    d_g = np.array([d[0], 0.0, -d[1]])
+    assert rot_y(corr.beta) @ d_g == pytest.approx(np.array([1.0, 0.0, 0.0]), abs=1e-9)
+    assert not side_camera_correction(tip, grasp, -1.0).ok
+    assert not side_camera_correction(tip, tip_px, 0.05).ok
+
+
+def test_tip_frame_and_gripper_goal_put_the_tip_on_the_goal():
+    T_grip_tip = tip_frame(0.01, -0.02, 0.005, alpha=0.2, beta=-0.1)
+    np.testing.assert_allclose(T_grip_tip[:3, :3], rot_z(0.2) @ rot_y(-0.1))
+    T_base_goal = np.eye(4)
+    T_base_goal[:3, :3] = rot_z(0.7)
+    T_base_goal[:3, 3] = [0.4, 0.1, 0.05]
+    T_base_grip = gripper_goal_for_tip(T_base_goal, 0.01, -0.02, 0.005)
+    tip_in_base = T_base_grip[:3, :3] @ np.array([0.01, -0.02, 0.005]) + T_base_grip[:3, 3]
+    np.testing.assert_allclose(tip_in_base, T_base_goal[:3, 3], atol=1e-12)

@@ -1,0 +1,136 @@
+"""perception.triangulate: eq. (3) on exact and noisy rays, eq. (4) fits, and the multi-view cable shape."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.interpolate import BSpline
+
+from perception.triangulate import (
+    View,
+    clamped_knots,
+    fit_bspline_3d,
+    intersect_ray_bundles,
+    intersect_rays,
+    pixel_rays,
+    project_points,
+    triangulate_cable,
+)
+from perception.types import CableInstance
+
+K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
+
+
+def _look_down(x: float, y: float, z: float, yaw: float = 0.0) -> np.ndarray:
+    """T_base_cam of a camera at (x, y, z) looking straight down (−z_base), rotated by yaw about its axis."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[1, 0, 0], [0, -1, 0], [0, 0, -1]]) @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+def test_exact_rays_meet_exactly():
+    rng = np.random.default_rng(0)
+    x = np.array([0.1, -0.2, 0.05])
+    origins = rng.normal(0, 0.3, (4, 3))
+    dirs = x - origins
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    tri = intersect_rays(origins, dirs)
+    assert tri.ok
+    np.testing.assert_allclose(tri.points[0], x, atol=1e-12)
+    assert tri.residual_m[0] < 1e-12
+
+
+def test_noisy_rays_within_tolerance():
+    rng = np.random.default_rng(1)
+    x = rng.normal(0, 0.05, (50, 3))
+    origins = np.array([[0.0, 0, 0.3], [0.04, 0, 0.3], [0.0, 0.04, 0.3], [0.04, 0.04, 0.3]])
+    d = x[None] - origins[:, None]
+    d /= np.linalg.norm(d, axis=2, keepdims=True)
+    d += rng.normal(0, 1e-4, d.shape)  # 0.1 mrad ray noise ≈ 0.03 mm lateral at 0.3 m
+    tri = intersect_ray_bundles(origins, d)
+    assert tri.ok
+    err = np.linalg.norm(tri.points - x, axis=1)
+    assert err.max() < 2e-3 and np.sqrt((err**2).mean()) < 5e-4
+
+
+def test_parallel_rays_fail_with_a_reason():
+    tri = intersect_rays(np.array([[0, 0, 0], [0.1, 0, 0]]), np.array([[0, 0, 1.0], [0, 0, 1.0]]))
+    assert not tri.ok and "parallel" in tri.reason
+    tri = intersect_rays(np.zeros((2, 3)), np.array([[np.nan, 0, 1.0], [0, 0, 1.0]]))
+    assert not tri.ok and "NaN" in tri.reason
+    assert not intersect_rays(np.zeros((1, 3)), np.array([[0, 0, 1.0]])).ok
+
+
+def test_pixel_rays_project_back():
+    T = _look_down(0.1, 0.2, 0.3, yaw=0.4)
+    pts = np.array([[0.12, 0.18, 0.0], [0.05, 0.25, 0.02]])
+    px = project_points(pts, K, T)
+    o, d = pixel_rays(px, K, T)
+    # The ray from the camera centre along d passes through each point.
+    for p, di in zip(pts, d):
+        v = p - o
+        assert np.linalg.norm(v - (v @ di) * di) < 1e-12
+
+
+def test_bspline_pseudoinverse_reproduces_a_spline_exactly():
+    rng = np.random.default_rng(2)
+    knots = clamped_knots(8)
+    q = rng.normal(0, 0.1, (8, 3))
+    u = np.linspace(0, 1, 60)
+    x = BSpline(knots, q, 3)(u)
+    k2, q2 = fit_bspline_3d(x, u, n_ctrl=8)
+    np.testing.assert_allclose(k2, knots)
+    np.testing.assert_allclose(q2, q, atol=1e-10)
+
+
+def _cable_3d(n: int = 300) -> np.ndarray:
+    t = np.linspace(0, 1, n)
+    return np.stack([0.30 + 0.12 * t, 0.05 * np.sin(2.5 * t) - 0.02, 0.01 + 0.015 * np.sin(np.pi * t)], axis=1)
+
+
+def _view(curve: np.ndarray, T: np.ndarray, reverse: bool = False, noise_px: float = 0.0, rng=None) -> View:
+    px = project_points(curve, K, T)
+    if noise_px:
+        px = px + rng.normal(0, noise_px, px.shape)
+    if reverse:
+        px = px[::-1]
+    seg = np.linalg.norm(np.diff(px, axis=0), axis=1)
+    inst = CableInstance(points=px, radius_px=3.0, tck=None, length_px=float(seg.sum()))
+    return View(inst, K, T)
+
+
+def test_cable_shape_from_three_views_with_foreshortening_and_reversed_views():
+    curve = _cable_3d()
+    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+    views = [_view(curve, Ts[0]), _view(curve, Ts[1], reverse=True), _view(curve, Ts[2])]
+    shape = triangulate_cable(views)
+    assert shape.ok, shape.reason
+    est = shape.evaluate(400)
+    d = np.linalg.norm(est[:, None] - curve[None], axis=2).min(axis=1)
+    assert np.sqrt((d**2).mean()) < 4e-4  # < 0.4 mm RMS from exact projections
+    true_len = np.linalg.norm(np.diff(curve, axis=0), axis=1).sum()
+    assert shape.length_m() == pytest.approx(true_len, rel=0.01)
+
+
+def test_cable_shape_with_pixel_noise():
+    rng = np.random.default_rng(4)
+    curve = _cable_3d()
+    Ts = [_look_down(0.36, -0.02 + 0.02 * i, 0.30, yaw=0.1 * i) for i in range(4)]
+    views = [_view(curve, T, noise_px=0.3, rng=rng) for T in Ts]
+    shape = triangulate_cable(views)
+    assert shape.ok
+    est = shape.evaluate(400)
+    d = np.linalg.norm(est[:, None] - curve[None], axis=2).min(axis=1)
+    assert np.sqrt((d**2).mean()) < 1e-3
+
+
+def test_views_of_different_cables_are_refused():
+    curve = _cable_3d()
+    other = curve + np.array([0.0, 0.08, 0.0])
+    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30)]
+    shape = triangulate_cable([_view(curve, Ts[0]), _view(other, Ts[1])], max_residual_m=0.002)
+    assert not shape.ok and "disagree" in shape.reason
+    assert not triangulate_cable([_view(curve, Ts[0])]).ok
