@@ -256,10 +256,9 @@ class SimRobot(Robot):
             self._integrate_velocity(np.zeros(6), self._brake_decel, dt)
             if not self._moving():
                 self._mode = "idle"
-        if self._mode != "idle" or p_old is not self._p_cmd:
-            self._v_lin = (self._p_cmd - p_old) / dt
-            dq = motion.quat_mul(self._quat_cmd, q_old * np.array([1, -1, -1, -1]))
-            self._v_ang = 2 * dq[1:] / dt * np.sign(dq[0] if dq[0] != 0 else 1)
+        self._v_lin = (self._p_cmd - p_old) / dt
+        dq = motion.quat_mul(self._quat_cmd, q_old * np.array([1, -1, -1, -1]))
+        self._v_ang = 2 * dq[1:] / dt * (1.0 if dq[0] >= 0 else -1.0)
         w.set_target_quat(self._p_cmd, self._quat_cmd)
 
     def _moving(self) -> bool:

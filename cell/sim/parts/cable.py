@@ -40,7 +40,7 @@ def cable(name: str, c: CableSettings, points: np.ndarray) -> Fragment:
     elements = " ".join(f"{i} {i + 1}" for i in range(n - 1))
     f.worldbody.append(
         f'<flexcomp name="{name}" type="direct" dim="1" point="{vec(points)}" element="{elements}" '
-        f'radius="{c.diameter / 2:.6g}" mass="{mass:.6g}" rgba="{vec(c.rgb)} 1">\n'
+        f'radius="{c.diameter / 2:.9g}" mass="{mass:.9g}" rgba="{vec(c.rgb)} 1">\n'
         '  <pin id="0 1"/>\n'
         '  <edge equality="true" solref="0.004 1" solimp="0.99 0.999 0.001"/>\n'
         f'  <elasticity young="{c.young:.6g}" poisson="0.3"/>\n'
