@@ -99,6 +99,7 @@ class _Driver:
         self.proc: subprocess.Popen | None = None
         self.conn: Connection | None = None
         self.lock = threading.Lock()
+        self.last_error = ""  # why the connection was dropped, repeated by later calls
 
     @property
     def alive(self) -> bool:
@@ -142,22 +143,22 @@ class _Driver:
     def call(self, op: str, *args, timeout: float):
         with self.lock:
             if not self.alive:
-                raise DeviceError(self.name, f"not connected to the UR controller at {self.host}; connect first")
+                raise DeviceError(self.name, self.last_error or
+                                  f"not connected to the UR controller at {self.host}; connect first")
             try:
                 self.conn.send((op, args))
                 ready = self.conn.poll(timeout)
             except (OSError, EOFError):
                 ready = False
             if not ready:
-                self.kill()
-                raise DeviceTimeout(self.name, f"no answer from the UR controller at {self.host} within {timeout:g} s "
-                                    f"to {op}; the connection was closed — check the controller, then reconnect")
+                self.kill(f"no answer from the UR controller at {self.host} within {timeout:g} s to {op}; the "
+                          "connection was closed — check the controller, then reconnect")
+                raise DeviceTimeout(self.name, self.last_error)
             try:
                 msg = self.conn.recv()
             except (EOFError, OSError):
-                self.kill()
-                raise DeviceError(self.name, f"the ur_rtde client for {self.host} died during {op}; "
-                                  f"see {self.opts.get('log')}") from None
+                self.kill(f"the ur_rtde client for {self.host} died during {op}; see {self.opts.get('log')}")
+                raise DeviceError(self.name, self.last_error) from None
         if msg[0] == "ok":
             return msg[1]
         raise DeviceError(self.name, f"lost the UR controller at {self.host} during {op}: {_one_line(msg[2])}")
@@ -173,7 +174,9 @@ class _Driver:
                     pass
             self.kill()
 
-    def kill(self) -> None:
+    def kill(self, reason: str = "") -> None:
+        """Stop the driver process now; ``reason`` is what later calls report (none: a clean disconnect)."""
+        self.last_error = reason
         if self.proc is not None:
             if self.proc.poll() is None:
                 self.proc.kill()
@@ -263,9 +266,9 @@ class URRobot(Robot):
             return self._cache[1]
         st = self._call("state")
         if not st["connected"]:
-            self._driver.kill()
-            raise DeviceError(self.name, f"lost the connection to the UR controller at {self.cfg.host}; "
+            self._driver.kill(f"lost the connection to the UR controller at {self.cfg.host}; "
                               "check the network and the controller, then reconnect")
+            raise DeviceError(self.name, self._driver.last_error)
         if self._last_t is None or st["t"] != self._last_t[0]:
             self._last_t = (st["t"], now)
         elif now - self._last_t[1] > self.cfg.stale_after_s:
@@ -401,10 +404,15 @@ class URRobot(Robot):
         self._command("zero_ft")
 
     def protective_stopped(self) -> bool:
-        return bool(self._state(fresh=True)["safety_bits"] & (1 << SAFETY_BIT_PROTECTIVE))
+        return bool(self._state()["safety_bits"] & (1 << SAFETY_BIT_PROTECTIVE))
 
     def emergency_stopped(self) -> bool:
-        st = self._state(fresh=True)
+        """True on an e-stop. A lost or silent controller is not reported here (False): the next command or
+        motion poll raises the DeviceError that says what happened (the runner polls this every tick)."""
+        try:
+            st = self._state()
+        except DeviceError:
+            return False
         return bool(st["safety_bits"] & ((1 << SAFETY_BIT_ESTOP) | (1 << SAFETY_BIT_ROBOT_ESTOP))) \
             or st["safety_mode"] in (6, 7)
 
