@@ -2,13 +2,18 @@
 
 The runner path is the real one — `Runner.run()` with a real SQLite store, every node status change logged as
 an event, attempt sink, control checks, the robot e-stop poll — on a bench cell whose clock does nothing but
-count (so physics or sleeping does not hide the runner's own cost). The tree: a memoryless sequence of 7
-selectors over 41 "flipper" leaves that alternate SUCCESS/FAILURE with different periods (so statuses keep
-changing and events keep being written) and one RUNNING leaf that keeps the tree alive; 50 nodes.
+count (so physics or sleeping does not hide the runner's own cost). Two trees of 50 nodes, both a memoryless
+sequence of 7 selectors over 41 leaves and one RUNNING leaf that keeps the tree alive:
 
-    .venv/bin/python bench/bench_runner.py [--ticks 5000] [--repeats 3]
+- ``trivial``: py_trees' Success/Failure leaves — statuses settle after the first tick (the runner's own
+  per-tick cost: the loop, the status diff, the checks);
+- ``churn``: "flipper" leaves alternating SUCCESS/FAILURE with periods of 2–8 ticks, so ~5.5 nodes change
+  status every tick and every change is an SQLite row — far more logging than a robot task makes.
 
-Prints the per-tick cost of each path (best of the repeats), the events written per tick and the ratio.
+    .venv/bin/python bench/bench_runner.py [--ticks 5000] [--repeats 5] [--tree trivial|churn|both]
+
+Prints, per tree, the per-tick cost of each path (best of the repeats, median in brackets), the events
+written per tick and the ratio runner / bare. Repeats are interleaved so load drifts hit both paths alike.
 """
 
 from __future__ import annotations
@@ -45,20 +50,25 @@ class Flipper(py_trees.behaviour.Behaviour):
         return Status.SUCCESS if (self.n // self.period) % 2 else Status.FAILURE
 
 
-def make_tree() -> py_trees.behaviour.Behaviour:
+def make_tree(kind: str = "churn") -> py_trees.behaviour.Behaviour:
+    """The 50-node bench tree (see the module docstring)."""
     selectors = []
     k = 0
     for s in range(7):
-        leaves = []
+        leaves: list[py_trees.behaviour.Behaviour] = []
         for j in range(6 if s < 6 else 5):
-            leaves.append(Flipper(f"leaf{k}", period=2 + (k % 7), phase=k))
+            last = j == (5 if s < 6 else 4)
+            if last:  # never fails, so the sequence goes on to the RUNNING leaf
+                leaves.append(py_trees.behaviours.Success(name=f"leaf{k}"))
+            elif kind == "churn":
+                leaves.append(Flipper(f"leaf{k}", period=2 + (k % 7), phase=k))
+            else:
+                leaves.append(py_trees.behaviours.Failure(name=f"leaf{k}") if (k + s) % 3
+                              else py_trees.behaviours.Success(name=f"leaf{k}"))
             k += 1
         selectors.append(py_trees.composites.Selector(f"sel{s}", memory=False, children=leaves))
     root = py_trees.composites.Sequence("root", memory=False,
                                         children=[*selectors, py_trees.behaviours.Running(name="alive")])
-    # a selector whose leaves all failed would fail the sequence: the last leaf of each selector never fails
-    for sel in selectors:
-        sel.children[-1].update = lambda: Status.SUCCESS  # type: ignore[method-assign]
     n = len(list(root.iterate()))
     assert n == 50, n
     return root
@@ -92,17 +102,17 @@ def bench_cell_factory(config, seed):
     return Cell(config=config, robot=Robot(), gripper=Robot(), cameras={}, operator=None, clock=CountingClock())
 
 
-def bare(ticks: int) -> float:
-    root = make_tree()
+def bare(ticks: int, kind: str) -> float:
+    root = make_tree(kind)
     t0 = time.perf_counter()
     for _ in range(ticks):
         root.tick_once()
     return (time.perf_counter() - t0) / ticks
 
 
-def through_runner(ticks: int, folder: Path, cell_yaml: Path, on_event=None) -> tuple[float, float]:
+def through_runner(ticks: int, kind: str, folder: Path, cell_yaml: Path, on_event=None) -> tuple[float, float]:
     store = Store(folder / f"bench-{time.monotonic_ns()}.db")
-    recipe = TreeRecipe("bench", make_tree, cell=cell_yaml)
+    recipe = TreeRecipe("bench", lambda: make_tree(kind), cell=cell_yaml)
     runner = Runner(recipe, store=store, cell_factory=bench_cell_factory, max_duration_s=(ticks - 1.5) / TICK_HZ,
                     on_event=on_event)
     t0 = time.perf_counter()
@@ -119,33 +129,39 @@ def through_runner(ticks: int, folder: Path, cell_yaml: Path, on_event=None) -> 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=5000)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--tree", choices=["trivial", "churn", "both"], default="both")
     args = ap.parse_args()
+    kinds = ["trivial", "churn"] if args.tree == "both" else [args.tree]
+    results = {}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         cell_yaml = folder / "bench_cell.yaml"
         cell_yaml.write_text(f"name: bench\ntick_hz: {TICK_HZ}\nrobot: {{type: bench}}\ngripper: {{type: bench}}\n")
         load_cell_config(cell_yaml)
-        bare_s, run_s, tui_s, per_tick_events = [], [], [], 0.0
         with Progress(transient=True) as bar:
-            task = bar.add_task("ticking", total=args.repeats * 3)
-            for _ in range(args.repeats):  # interleaved, so drifts in machine load hit both alike
-                bare_s.append(bare(args.ticks))
-                bar.advance(task)
-                cost, per_tick_events = through_runner(args.ticks, folder, cell_yaml)
-                run_s.append(cost)
-                bar.advance(task)
-                tui_s.append(through_runner(args.ticks, folder, cell_yaml, on_event=lambda e: None)[0])
-                bar.advance(task)
-    b, r, u = min(bare_s), min(run_s), min(tui_s)
-    print(f"50-node tree, {args.ticks} ticks, best of {args.repeats} (median in brackets)")
-    print(f"  bare py_trees tick_once : {b * 1e6:8.1f} µs/tick  [{statistics.median(bare_s) * 1e6:.1f}]")
-    print(f"  through the runner      : {r * 1e6:8.1f} µs/tick  [{statistics.median(run_s) * 1e6:.1f}]"
-          f"   ({per_tick_events:.1f} events/tick logged to SQLite)")
-    print(f"  runner + Tick events    : {u * 1e6:8.1f} µs/tick  [{statistics.median(tui_s) * 1e6:.1f}]"
-          f"   (on_event callback, as the TUI uses it)")
-    print(f"  ratio runner / bare     : {r / b:.3f}x   (aim <= 1.2x)")
-    print(f"  ratio with Tick events  : {u / b:.3f}x")
+            task = bar.add_task("ticking", total=args.repeats * 3 * len(kinds))
+            for _ in range(args.repeats):  # interleaved, so drifts in machine load hit every path alike
+                for kind in kinds:
+                    r = results.setdefault(kind, {"bare": [], "runner": [], "tick events": [], "events": 0.0})
+                    r["bare"].append(bare(args.ticks, kind))
+                    bar.advance(task)
+                    cost, r["events"] = through_runner(args.ticks, kind, folder, cell_yaml)
+                    r["runner"].append(cost)
+                    bar.advance(task)
+                    r["tick events"].append(
+                        through_runner(args.ticks, kind, folder, cell_yaml, on_event=lambda e: None)[0])
+                    bar.advance(task)
+    print(f"50-node tree, {args.ticks} ticks per measurement, best of {args.repeats} (median in brackets)")
+    for kind, r in results.items():
+        b = min(r["bare"])
+        print(f"[{kind}]  {r['events']:.2f} events/tick logged to SQLite")
+        print(f"  bare py_trees tick_once   : {b * 1e6:7.1f} µs/tick  [{statistics.median(r['bare']) * 1e6:.1f}]")
+        for path, label in (("runner", "through the runner"), ("tick events", "runner + Tick events")):
+            c = min(r[path])
+            print(f"  {label:26s}: {c * 1e6:7.1f} µs/tick  [{statistics.median(r[path]) * 1e6:.1f}]"
+                  f"   ratio {c / b:.3f}x")
+    print("aim: ratio runner / bare <= 1.2x ('runner + Tick events' adds the on_event callback a UI uses)")
 
 
 if __name__ == "__main__":
