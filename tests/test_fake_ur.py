@@ -23,7 +23,7 @@ from cell.sim.fake_ur.arm import Arm, Profile
 from cell.sim.fake_ur.control import start_fake
 from cell.sim.fake_ur.gripper import RobotiqModel
 from cell.store import Store
-from fixtures.fake_ur import fake_ur, reset_fake  # noqa: F401 (fixture)
+from fixtures.fake_ur import fake_cell_config, fake_ur, reset_fake  # noqa: F401 (fixture)
 
 pytestmark = pytest.mark.timeout(90)
 ROOT = Path(__file__).resolve().parent.parent
@@ -133,20 +133,6 @@ def test_cli_serves_a_fake_and_refuses_a_taken_address(fake_ur):
 
 
 # --- end to end: the smoke recipe on the fake-UR cell ----------------------------------------------
-
-def fake_cell_config(tmp_path: Path, host: str) -> Path:
-    """recipes/cells/fake_ur.yaml pointed at ``host``, replay paths made absolute."""
-    src = ROOT / "recipes" / "cells" / "fake_ur.yaml"
-    data = yaml.safe_load(src.read_text())
-    data["robot"]["host"] = host
-    data["robot"]["command_timeout_s"] = 2.0
-    for cam in data["cameras"].values():
-        for key in ("source", "calibration"):
-            cam[key] = str(src.parent / cam[key])
-    path = tmp_path / "fake_ur.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
-
 
 def run_smoke(tmp_path, host, on_attempt=None, lifecycle=None):
     store = Store(tmp_path / "cell.db")
