@@ -102,28 +102,32 @@ def bench_cell_factory(config, seed):
     return Cell(config=config, robot=Robot(), gripper=Robot(), cameras={}, operator=None, clock=CountingClock())
 
 
-def bare(ticks: int, kind: str) -> float:
+def bare(ticks: int, kind: str) -> tuple[float, float]:
+    """(wall, CPU) seconds per tick of ``root.tick_once()``."""
     root = make_tree(kind)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(ticks):
         root.tick_once()
-    return (time.perf_counter() - t0) / ticks
+    return (time.perf_counter() - t0) / ticks, (time.process_time() - c0) / ticks
 
 
-def through_runner(ticks: int, kind: str, folder: Path, cell_yaml: Path, on_event=None) -> tuple[float, float]:
+def through_runner(ticks: int, kind: str, folder: Path, cell_yaml: Path, on_event=None
+                   ) -> tuple[float, float, float]:
+    """(wall, CPU of all threads incl. the event writer) seconds per tick of a whole `Runner.run()` trial, and
+    events logged per tick."""
     store = Store(folder / f"bench-{time.monotonic_ns()}.db")
     recipe = TreeRecipe("bench", lambda: make_tree(kind), cell=cell_yaml)
     runner = Runner(recipe, store=store, cell_factory=bench_cell_factory, max_duration_s=(ticks - 1.5) / TICK_HZ,
                     on_event=on_event)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     summary = runner.run()
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     run_id = summary["runs"][0]["id"]
     n_ticks = store.run(run_id)["ticks"]
     n_events = store.db.conn.execute("SELECT COUNT(*) FROM events WHERE run = ?", (run_id,)).fetchone()[0]
     store.close()
     assert n_ticks == ticks, (n_ticks, ticks)
-    return wall / ticks, n_events / ticks
+    return wall / ticks, cpu / ticks, n_events / ticks
 
 
 def main() -> None:
@@ -133,7 +137,7 @@ def main() -> None:
     ap.add_argument("--tree", choices=["trivial", "churn", "both"], default="both")
     args = ap.parse_args()
     kinds = ["trivial", "churn"] if args.tree == "both" else [args.tree]
-    results = {}
+    results: dict[str, dict[str, list]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         cell_yaml = folder / "bench_cell.yaml"
@@ -143,25 +147,28 @@ def main() -> None:
             task = bar.add_task("ticking", total=args.repeats * 3 * len(kinds))
             for _ in range(args.repeats):  # interleaved, so drifts in machine load hit every path alike
                 for kind in kinds:
-                    r = results.setdefault(kind, {"bare": [], "runner": [], "tick events": [], "events": 0.0})
+                    r = results.setdefault(kind, {"bare": [], "runner": [], "tick events": [], "events": []})
                     r["bare"].append(bare(args.ticks, kind))
                     bar.advance(task)
-                    cost, r["events"] = through_runner(args.ticks, kind, folder, cell_yaml)
-                    r["runner"].append(cost)
+                    wall, cpu, events = through_runner(args.ticks, kind, folder, cell_yaml)
+                    r["runner"].append((wall, cpu))
+                    r["events"].append(events)
                     bar.advance(task)
-                    r["tick events"].append(
-                        through_runner(args.ticks, kind, folder, cell_yaml, on_event=lambda e: None)[0])
+                    wall, cpu, _ = through_runner(args.ticks, kind, folder, cell_yaml, on_event=lambda e: None)
+                    r["tick events"].append((wall, cpu))
                     bar.advance(task)
-    print(f"50-node tree, {args.ticks} ticks per measurement, best of {args.repeats} (median in brackets)")
+    print(f"50-node tree, {args.ticks} ticks per measurement, best of {args.repeats}; µs per tick as CPU time of "
+          f"the process (all threads) | wall time")
     for kind, r in results.items():
-        b = min(r["bare"])
-        print(f"[{kind}]  {r['events']:.2f} events/tick logged to SQLite")
-        print(f"  bare py_trees tick_once   : {b * 1e6:7.1f} µs/tick  [{statistics.median(r['bare']) * 1e6:.1f}]")
+        b_cpu, b_wall = min(c for _, c in r["bare"]), min(w for w, _ in r["bare"])
+        print(f"[{kind}]  {statistics.mean(r['events']):.2f} events/tick logged to SQLite")
+        print(f"  bare py_trees tick_once   : cpu {b_cpu * 1e6:7.1f} | wall {b_wall * 1e6:7.1f}")
         for path, label in (("runner", "through the runner"), ("tick events", "runner + Tick events")):
-            c = min(r[path])
-            print(f"  {label:26s}: {c * 1e6:7.1f} µs/tick  [{statistics.median(r[path]) * 1e6:.1f}]"
-                  f"   ratio {c / b:.3f}x")
-    print("aim: ratio runner / bare <= 1.2x ('runner + Tick events' adds the on_event callback a UI uses)")
+            cpu, wall = min(c for _, c in r[path]), min(w for w, _ in r[path])
+            print(f"  {label:26s}: cpu {cpu * 1e6:7.1f} | wall {wall * 1e6:7.1f}"
+                  f"   ratio cpu {cpu / b_cpu:.3f}x | wall {wall / b_wall:.3f}x")
+    print("aim: ratio runner / bare <= 1.2x ('runner + Tick events' adds the on_event callback a UI uses)."
+          " CPU time is the robust figure on a shared machine; wall time includes waiting for a core.")
 
 
 if __name__ == "__main__":
