@@ -6,7 +6,10 @@ recipes/smoke.yaml on the real simulated cell, as the README's main command does
 
 import json
 import os
+import signal
 import sqlite3
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -173,3 +176,69 @@ def test_smoke_recipe_on_the_sim_cell(cell_home):
     [stats] = json.loads(invoke("stats", "--json").stdout)
     assert (stats["recipe"], stats["runs"], stats["successes"], stats["rate"]) == ("smoke", 3, 3, 1.0)
 
+
+
+SLOW_SIM_RECIPE = """\
+name: slow
+cell: sim
+tree:
+  sequence:
+    name: slow
+    children:
+      - skill: gripper
+        with: {action: close}
+      - skill: wait
+        name: forever
+        with: {seconds: 100000}
+"""
+
+
+def _start_cell_run(tmp_path, cell_home):
+    recipe = tmp_path / "slow.yaml"
+    recipe.write_text(SLOW_SIM_RECIPE)
+    proc = subprocess.Popen([str(ROOT / ".venv" / "bin" / "cell"), "run", str(recipe), "--trials", "2",
+                             "--max-duration", "1e9", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "CELL_HOME": str(cell_home)})
+    db = cell_home / "cell.db"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if db.exists():
+            try:
+                con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+                waiting = con.execute("SELECT COUNT(*) FROM events WHERE node = 'slow/forever'"
+                                      " AND status = 'RUNNING'").fetchone()[0]
+                con.close()
+            except sqlite3.OperationalError:
+                waiting = 0
+            if waiting:
+                return proc
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError(f"the run never reached its wait: {proc.communicate()[1][-2000:]}")
+
+
+def test_cell_run_sigkilled_is_aborted_on_the_next_command(tmp_path, cell_home):
+    proc = _start_cell_run(tmp_path, cell_home)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(10)
+    res = invoke("runs", "--json")
+    assert "marked run(s) 1 aborted" in res.stderr
+    [run] = json.loads(res.stdout)
+    assert run["outcome"] == "aborted" and run["failure_cause"] == "process_died"
+    detail = json.loads(invoke("show", 1, "--json").stdout)
+    assert detail["events"] >= 3 and [a["skill"] for a in detail["attempts"]] == ["gripper"]
+    assert json.loads(invoke("stats", "--json").stdout) == []  # an aborted run is not a result
+
+
+def test_cell_run_ctrl_c_stops_cleanly(tmp_path, cell_home):
+    proc = _start_cell_run(tmp_path, cell_home)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err[-2000:]
+    summary = json.loads(out)
+    assert [r["outcome"] for r in summary["runs"]] == ["stopped"] and summary["trials"] == 2
+    assert "Traceback" not in err
+    detail = json.loads(invoke("show", 1, "--json").stdout)
+    assert detail["run"]["outcome"] == "stopped"
+    assert detail["attempts"][-1]["skill"] == "wait" and detail["attempts"][-1]["outcome"] == "interrupted"
