@@ -155,12 +155,16 @@ class Arm:
         return kinematics.ik_pose(pose, q_near, self.tcp_offset)
 
     # --- time ---------------------------------------------------------------------------------
-    def update(self, now: float | None = None) -> None:
+    #: the arm state is advanced at most this often (s): IK per update costs milliseconds in Python, and a
+    #: client streaming servoL at 500 Hz must not make the fake fall behind its input
+    MIN_UPDATE_DT = 0.004
+
+    def update(self, now: float | None = None, force: bool = False) -> None:
         """Advance the arm to ``now`` (wall clock)."""
         with self.lock:
             now = time.monotonic() if now is None else now
             dt = now - self.t_last
-            if dt <= 0:
+            if dt <= 0 or (dt < self.MIN_UPDATE_DT and not force):
                 return
             pose_before = self.tcp_pose()
             q_before = self.q.copy()
@@ -222,7 +226,7 @@ class Arm:
 
     def move_j(self, q, v: float, a: float, asynchronous: bool) -> None:
         with self.lock:
-            self.update()
+            self.update(force=True)
             q = np.asarray(q, dtype=float)
             length = float(np.max(np.abs(q - self.q)))
             self.motion = PathMotion("joint", self.q.copy(), q, length,
@@ -233,7 +237,7 @@ class Arm:
     def move_l(self, pose, v: float, a: float, asynchronous: bool) -> None:
         """Raises UnreachableError when the target has no IK solution (the real script halts then)."""
         with self.lock:
-            self.update()
+            self.update(force=True)
             pose = np.asarray(pose, dtype=float)
             self._ik(pose, self.q)
             start = self.tcp_pose()
@@ -246,7 +250,8 @@ class Arm:
 
     def speed_l(self, twist, a: float, duration: float) -> None:
         with self.lock:
-            self.update()
+            if not isinstance(self.motion, SpeedMotion):  # a stream of speedL only retargets
+                self.update(force=True)
             now = time.monotonic()
             current = self.motion.current if isinstance(self.motion, SpeedMotion) else np.zeros(6)
             self.motion = SpeedMotion(np.asarray(twist, dtype=float), max(a, 1e-6),
@@ -254,13 +259,17 @@ class Arm:
 
     def servo_l(self, pose, lookahead: float) -> None:
         with self.lock:
-            self.update()
+            if isinstance(self.motion, ServoMotion):  # a stream of servoL only retargets
+                self.motion.target = np.asarray(pose, dtype=float)
+                self.motion.lookahead = max(lookahead, 0.03)
+                return
+            self.update(force=True)
             self.motion = ServoMotion(np.asarray(pose, dtype=float), max(lookahead, 0.03))
 
     def stop(self, decel: float) -> None:
         """stopL/stopJ/speedStop/servoStop: decelerate to rest at ``decel`` (m/s² or rad/s²)."""
         with self.lock:
-            self.update()
+            self.update(force=True)
             m, now = self.motion, time.monotonic()
             if isinstance(m, PathMotion):
                 s, v = m.profile.at(now)
@@ -300,7 +309,7 @@ class Arm:
 
     def stop_program(self) -> None:
         with self.lock:
-            self.update()
+            self.update(force=True)
             self.halt()
             self.runtime_state = RUNTIME_STOPPED
 

@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from cell.sim.fake_ur import rtde_wire as w
-from cell.sim.fake_ur.arm import HOME_Q, Arm, Script
+from cell.sim.fake_ur.arm import HOME_Q, REALTIME, Arm, Script
 from cell.sim.fake_ur.gripper import RobotiqModel
 
 RTDE_PORT, SCRIPT_PORT, DASHBOARD_PORT, GRIPPER_PORT = 30004, 30003, 29999, 63352
@@ -276,9 +276,11 @@ class FakeUR:
             if "standard_digital_output_mask" in got:
                 mask, val = got["standard_digital_output_mask"], got.get("standard_digital_output", 0)
                 self.arm.digital_out = (self.arm.digital_out & ~mask) | (val & mask)
-            if f"input_int_register_{self.script.offset}" in got:
+            cmd_key = f"input_int_register_{self.script.offset}"
+            if cmd_key in got:
                 self.script.handle(self.inputs)
-                self._snap = (0.0, {})  # the next package shows the command's effect
+                if int(got[cmd_key]) not in REALTIME:
+                    self._snap = (0.0, {})  # the handshake: the next package shows the command's effect
 
     def _stream(self, conn: _Conn, recipe, freq: float, streaming: threading.Event) -> None:
         rid, names, types, fmt = recipe
@@ -327,7 +329,7 @@ class FakeUR:
             self.log(f"script ignored (not a complete program): {first[:40]!r}")
             return
         with self.arm.lock:
-            self.arm.update()
+            self.arm.update(force=True)
             self.arm.halt()
             self.script.reset()
             if not self.arm.start_program():
@@ -481,7 +483,7 @@ class FakeUR:
             return {}
         if op == "reset":
             with arm.lock:
-                arm.update()
+                arm.update(force=True)
                 arm.halt()
                 arm.q = np.asarray(req.get("q", HOME_Q), dtype=float)
                 arm.external_wrench = np.zeros(6)
@@ -507,7 +509,7 @@ class FakeUR:
             return {}
         if op == "state":
             with arm.lock:
-                arm.update()
+                arm.update(force=True)
                 return {"q": arm.q.tolist(), "tcp_pose": arm.tcp_pose().tolist(),
                         "tcp_force": arm.tcp_force().tolist(), "tcp_offset": arm.tcp_offset.tolist(),
                         "runtime_state": arm.runtime_state, "protective_stop": arm.protective_stop,
