@@ -1,0 +1,134 @@
+"""`scan_cable`: the 3D shape of the target wire from several gripper-camera views (seed 001 §IV).
+
+The eye-in-hand camera takes ``views`` images along a baseline over the warehouse (a normal stereo setup: the
+TCP moves along its y axis, across a wire that lies along x); each image is segmented and its cable instances
+turned into 2D splines (`perception.dlo`); the target cable's splines are triangulated point-wise (eqs. 2–3)
+and a 3D B-spline fitted (eq. 4, `perception.triangulate.triangulate_cable`). The result, ordered from the
+clamped end to the free tip, goes on the blackboard under `skills.keys.CABLE` as a `skills._dlo.CableModel`.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from cell.errors import ConfigError
+from cell.geometry import pose_to_T, T_to_pose
+from perception.triangulate import View, project_points, triangulate_cable
+from skills import keys
+from skills._dlo import CableModel, blackboard, instance_colour, orient_to_tip, perceive, pick_by_colour
+from skills.base import Skill
+from skills.registry import register
+
+
+@register("scan_cable")
+class ScanCable(Skill):
+    """Find the target wire in the warehouse and estimate its 3D shape from several gripper-camera views.
+
+    The target is chosen by ``rule``: ``colour`` (the longest instance whose colour is nearest ``colour``) or
+    ``nearest`` (the instance with an endpoint nearest to where ``expected_tip``, base-frame metres, projects).
+    Measures the views that saw it (``views_found``), the visible length (``length_m``), the tip position and
+    direction (base frame), the median triangulation residual (``residual_mm``) and the perception time
+    (``perception_ms``). Fails with ``cable_not_found`` when fewer than two views see a matching cable and with
+    ``shape_not_found`` when the views do not triangulate into one consistent shape.
+    """
+
+    class Params(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+
+        pose: str = Field("above_warehouse", description="named pose the views are centred on")
+        camera: str = Field("gripper", description="the eye-in-hand camera")
+        views: int = Field(5, ge=2, le=15, description="number of images")
+        baseline: float = Field(0.04, gt=0, le=0.3, description="span of the views along the TCP y axis, m")
+        rule: Literal["colour", "nearest"] = Field("colour", description="how the target cable is chosen")
+        colour: tuple[float, float, float] = Field((0.85, 0.12, 0.08), description="target RGB (0–1), rule colour")
+        max_colour_distance: float = Field(0.15, gt=0, description="chromaticity distance accepted as the colour")
+        expected_tip: tuple[float, float, float] | None = Field(None, description="base-frame point, rule nearest")
+        anchor_frame: str = Field("warehouse", description="frame at the clamped end: the tip is the far end")
+        method: Literal["classical", "learned"] = Field("classical", description="segmentation method")
+        speed: float = Field(0.25, gt=0, description="TCP speed between views, m/s")
+        settle_s: float = Field(0.1, ge=0, description="cell seconds to wait before each image")
+
+    causes = ("cable_not_found", "shape_not_found")
+
+    def __init__(self, params=None, name=None):
+        super().__init__(params, name)
+        self.bb = blackboard(self, write=(keys.CABLE,))
+
+    def run(self):
+        p = self.params
+        try:
+            camera = self.cell.camera(p.camera)
+            centre = pose_to_T(self.cell.pose(p.pose))
+        except ConfigError as e:
+            self.fail("cable_not_found", str(e))
+        try:
+            anchor = self.cell.frame(p.anchor_frame)[:3, 3]
+        except ConfigError:
+            anchor = None
+        views: list[View] = []
+        colours = []
+        t_perception = 0.0
+        first_image = None
+        for i, off in enumerate(np.linspace(-p.baseline / 2, p.baseline / 2, p.views)):
+            T = centre.copy()
+            T[:3, 3] = centre[:3, 3] + off * centre[:3, 1]
+            self.feedback(f"view {i + 1}/{p.views}")
+            yield from self.move_and_wait(T_to_pose(T), p.speed, 1.0)
+            yield from self.wait_seconds(p.settle_s)
+            frame = camera.grab()
+            t0 = time.perf_counter()
+            res = perceive(frame.rgb, p.method)
+            t_perception += time.perf_counter() - t0
+            if first_image is None:
+                first_image = (frame, res)
+            if not res.ok or not res.instances:
+                continue
+            idx = self._choose(res.instances, frame)
+            if idx is None:
+                continue
+            inst = res.instances[idx]
+            views.append(View(instance=inst, K=frame.K, T_base_cam=frame.T_base_cam, dist=frame.dist))
+            colours.append(instance_colour(inst, frame.rgb))
+        self._save_overlay(first_image, views[:1])
+        self.measure(views_found=len(views), perception_ms=round(1000 * t_perception, 1))
+        if len(views) < 2:
+            why = first_image[1].reason if first_image and not first_image[1].ok else "no matching cable"
+            self.fail("cable_not_found", f"{len(views)} of {p.views} views saw the target cable ({why})")
+        shape = triangulate_cable(views)
+        if not shape.ok:
+            self.fail("shape_not_found", shape.reason or "triangulation failed")
+        points = orient_to_tip(shape.evaluate(300), anchor)
+        model = CableModel(points=points, shape=shape, colour=tuple(np.median(colours, axis=0).tolist()))
+        d = model.tip_direction()
+        self.measure(length_m=model.length_m, tip=model.tip, tip_direction=d,
+                     residual_mm=float(np.median(shape.residual_m)) * 1000)
+        self.bb.set(keys.CABLE, model)
+
+    def _choose(self, instances, frame) -> int | None:
+        p = self.params
+        if p.rule == "colour":
+            return pick_by_colour(instances, frame.rgb, p.colour, p.max_colour_distance)
+        if p.expected_tip is None:
+            return max(range(len(instances)), key=lambda i: instances[i].length_px)
+        px = project_points(np.array([p.expected_tip]), frame.K, frame.T_base_cam)[0]
+        dists = [float(np.min(np.linalg.norm(inst.endpoints - px, axis=1))) for inst in instances]
+        return int(np.argmin(dists))
+
+    def _save_overlay(self, first, chosen: list[View]) -> None:
+        if first is None:
+            return
+        frame, res = first
+        img = frame.rgb.copy()
+        for inst in res.instances if res.ok else []:
+            cv2.polylines(img, [np.rint(inst.points).astype(np.int32)], False, (255, 255, 0), 1)
+        for v in chosen:
+            cv2.polylines(img, [np.rint(v.instance.points).astype(np.int32)], False, (0, 255, 0), 2)
+        self.save_image("overlay", "scan.png", img)
+
+    def halt(self) -> None:
+        self.cell.robot.stop_l()
