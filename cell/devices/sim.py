@@ -91,6 +91,7 @@ class SimRobot(Robot):
         self._p_cmd, self._quat_cmd = T[:3, 3].copy(), motion.quat_from_R(T[:3, :3])
         self._q_actual = self._q_cmd.copy()
         self._mode = "idle"  # idle | path | speed | servo | brake
+        self._still = False  # idle and the target velocity already zeroed
         self._path: Any = None
         self._t_start = 0.0
         self._progress = 1.0
@@ -229,6 +230,14 @@ class SimRobot(Robot):
 
     # --- per-step control (runs before every mj_step) ------------------------------------------
     def _control(self, w: World) -> None:
+        if self._mode == "idle":
+            if self._still:
+                return  # the target holds still: nothing to write
+            self._v_lin = np.zeros(3)
+            self._v_ang = np.zeros(3)
+            self._still = True
+            return
+        self._still = False
         dt = w.dt
         p_old, q_old = self._p_cmd, self._quat_cmd
         if self._mode == "path":
@@ -257,8 +266,13 @@ class SimRobot(Robot):
             if not self._moving():
                 self._mode = "idle"
         self._v_lin = (self._p_cmd - p_old) / dt
-        dq = motion.quat_mul(self._quat_cmd, q_old * np.array([1, -1, -1, -1]))
-        self._v_ang = 2 * dq[1:] / dt * (1.0 if dq[0] >= 0 else -1.0)
+        # angular velocity from q_new ⊗ conj(q_old) ≈ [1, ω·dt/2] (vector part, written out for speed)
+        w1, x1, y1, z1 = self._quat_cmd
+        w2, x2, y2, z2 = q_old
+        sgn = 2.0 / dt if (w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2) >= 0 else -2.0 / dt
+        self._v_ang = sgn * np.array([-w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2,
+                                      -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2,
+                                      -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2])
         w.set_target_quat(self._p_cmd, self._quat_cmd)
 
     def _moving(self) -> bool:

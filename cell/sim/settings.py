@@ -81,7 +81,7 @@ class RandomizeSettings(_Strict):
 
 class RenderSettings(_Strict):
     shadows: bool = False
-    offsamples: int = Field(2, ge=0, le=16, description="multisampling of offscreen renders")
+    offsamples: int = Field(0, ge=0, le=16, description="multisampling of offscreen renders")
     headlight: float = Field(0.25, ge=0, le=1, description="headlight diffuse intensity")
 
 

@@ -49,6 +49,7 @@ class World:
         self.hand_body = m.body(GRIPPER + "hand").id
         self.mocap = int(m.body_mocapid[m.body(GRIPPER + "target").id])
         self.finger_geoms = {m.geom(g).id for g in FINGER_GEOMS}
+        self._finger_list = np.array(sorted(self.finger_geoms))
         self.finger_qadr = int(m.jnt_qposadr[m.joint(GRIPPER + "jl").id])
         self.finger_dof = int(m.jnt_dofadr[m.joint(GRIPPER + "jl").id])
         self.gripper_act = m.actuator(GRIPPER + "act").id
@@ -120,22 +121,28 @@ class World:
         frame = self.data.contact[i].frame.reshape(3, 3)
         return frame.T @ f6[:3]  # force on geom2 (the normal points from geom1 to geom2)
 
+    def _finger_contact_ids(self) -> tuple[np.ndarray, np.ndarray]:
+        """Indices of contacts that touch a finger, and +1/−1: whether the finger is geom2 (force on it is +F)."""
+        d = self.data
+        if d.ncon == 0:
+            return np.zeros(0, int), np.zeros(0)
+        geoms = d.contact.geom[: d.ncon]
+        as2 = np.isin(geoms[:, 1], self._finger_list)
+        as1 = np.isin(geoms[:, 0], self._finger_list)
+        idx = np.flatnonzero(as1 | as2)
+        return idx, np.where(as2[idx], 1.0, -1.0)
+
     def hand_wrench(self, point: np.ndarray) -> np.ndarray:
         """External wrench on the gripper's fingers [Fx, Fy, Fz, Tx, Ty, Tz] (N, N·m, base frame), torque about
         ``point``. Summed from contacts — the stock force sensor does not see flex contacts."""
         w = np.zeros(6)
-        d = self.data
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom[0]), int(c.geom[1])
-            if g1 in self.finger_geoms:
-                F = -self._contact_force_world(i)
-            elif g2 in self.finger_geoms:
-                F = self._contact_force_world(i)
-            else:
-                continue
-            w[:3] += F
-            w[3:] += np.cross(c.pos - point, F)
+        idx, sign = self._finger_contact_ids()
+        if len(idx) == 0:
+            return w
+        forces = np.array([sg * self._contact_force_world(int(i)) for i, sg in zip(idx, sign)])
+        arms = self.data.contact.pos[idx] - point
+        w[:3] = forces.sum(axis=0)
+        w[3:] = np.cross(arms, forces).sum(axis=0)  # one vectorised cross for all contacts
         return w
 
     def finger_contacts(self) -> dict[str, Any]:

@@ -1,0 +1,165 @@
+"""Benchmarks of the simulated cell (not part of the test run).
+
+Prints:
+1. physics speed of the insertion scene (wire grasped, tip pushed into the terminal block's hole), as a
+   real-time factor (sim seconds per wall second), with the idle scene measured in the same run as a baseline;
+2. render time per camera at 640×480: RGB, depth, segmentation;
+3. one trial of recipes/smoke.yaml through the runner (`cell run`), wall seconds.
+
+Targets (issue 3): physics ≥ 5× real time, 640×480 RGB ≤ 40 ms, a smoke trial ≤ 10 s.
+Run: MUJOCO_GL=egl .venv/bin/python bench/bench_sim.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+from rich.console import Console  # noqa: E402
+from rich.progress import Progress  # noqa: E402
+from rich.table import Table  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from cell.config import load_cell_config  # noqa: E402
+from cell.devices.sim import open_sim_cell  # noqa: E402
+
+DOWN = Rotation.from_rotvec([np.pi, 0.0, 0.0])
+
+
+def _run_until(cell, pred, timeout=20.0):
+    t0 = cell.clock.now()
+    while not pred() and cell.clock.now() - t0 < timeout:
+        cell.clock.advance(1 / 50)
+
+
+def _move(cell, pose, speed=0.25):
+    cell.robot.move_l(pose, speed, 1.2)
+    _run_until(cell, cell.robot.motion_done)
+
+
+def insertion_scene(seed: int = 2):
+    """A cell with the wire grasped 3 cm from its tip and the tip aligned 1 cm before the hole entry."""
+    cell = open_sim_cell(load_cell_config("sim"), seed=seed, resolution=(64, 48),
+                         overrides={"sim": {"randomize": {"cable_curvature": [0, 0], "tip_bend_deg": [0, 0]}}})
+    pts = cell.truth.centreline()
+    s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+    p = np.array([np.interp(s[-1] - 0.03, s, pts[:, k]) for k in range(3)])
+    d = pts[-1] - pts[-3]
+    rv = (Rotation.from_euler("z", np.arctan2(d[1], d[0])) * DOWN).as_rotvec()
+    _move(cell, np.r_[p + [0, 0, 0.04], rv])
+    _move(cell, np.r_[p, rv], 0.1)
+    cell.gripper.move(0.0, 0.05, 10.0)
+    _run_until(cell, cell.gripper.motion_done)
+    _move(cell, np.r_[p + [0, 0, 0.06], rv], 0.1)
+    _move(cell, cell.pose("above_hole"))
+    hole = cell.truth.hole_T("terminal_1")
+    pose = cell.pose("above_hole").copy()
+    pose[:3] += hole[:3, 3] - 0.01 * hole[:3, 2] - cell.truth.tip_pose().position
+    _move(cell, pose, 0.05)
+    return cell, pose, hole
+
+
+def rtf(cell, sim_seconds: float, tick: float = 1 / 50) -> float:
+    """Sim seconds per wall second while ticking the clock."""
+    n = int(round(sim_seconds / tick))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        cell.clock.advance(tick)
+    return n * tick / (time.perf_counter() - t0)
+
+
+def bench_physics(console: Console, sim_seconds: float) -> dict:
+    idle = open_sim_cell(load_cell_config("sim"), seed=2, resolution=(64, 48))
+    idle_rtf = rtf(idle, sim_seconds)
+    idle.close()
+    cell, pose, hole = insertion_scene()
+    ins = pose.copy()
+    ins[:3] += 0.018 * hole[:3, 2]
+    cell.robot.move_l(ins, 0.01, 0.5)  # a slow insertion keeps the tip in contact with the hole all along
+    ins_rtf = rtf(cell, sim_seconds)
+    depth = cell.truth.inserted_depth("terminal_1")
+    steps_per_s = ins_rtf / cell.truth.world.dt
+    ncon = cell.truth.world.data.ncon
+    cell.close()
+    t = Table(title="physics (dt 2 ms, 41-vertex 2 mm wire)")
+    for col in ("scene", "real-time factor", "steps/s", "note"):
+        t.add_column(col)
+    t.add_row("idle cell (baseline)", f"{idle_rtf:.1f}×", f"{idle_rtf / 0.002:.0f}", "wire resting, robot still")
+    t.add_row("insertion", f"{ins_rtf:.1f}×", f"{steps_per_s:.0f}",
+              f"wire held, tip {depth * 1000:.1f} mm in, {ncon} contacts; {ins_rtf / idle_rtf:.2f}× the idle speed")
+    console.print(t)
+    return {"idle_rtf": idle_rtf, "insertion_rtf": ins_rtf}
+
+
+def bench_render(console: Console, repeats: int) -> dict:
+    cell = open_sim_cell(load_cell_config("sim"), seed=2)
+    w = cell.truth.world
+    t = Table(title="render 640×480 (ms, median of %d)" % repeats)
+    for col in ("camera", "rgb", "depth", "seg", "grab() rgb+depth+noise"):
+        t.add_column(col)
+    out = {}
+    with Progress(console=console, transient=True) as prog:
+        task = prog.add_task("rendering", total=len(cell.cameras) * 4 * repeats)
+        for name, cam in cell.cameras.items():
+            w.render(name, 640, 480)  # warm up the renderer
+            row = []
+            for kind in ("rgb", "depth", "seg", "grab"):
+                times = []
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    cam.grab() if kind == "grab" else w.render(name, 640, 480, kind)
+                    times.append((time.perf_counter() - t0) * 1000)
+                    prog.advance(task)
+                row.append(statistics.median(times))
+            out[name] = row[0]
+            t.add_row(name, *(f"{v:.1f}" for v in row))
+    cell.close()
+    console.print(t)
+    return out
+
+
+def bench_smoke(console: Console) -> float | None:
+    recipe = ROOT / "recipes" / "smoke.yaml"
+    if not recipe.exists():
+        console.print("smoke trial: recipes/smoke.yaml not found — skipped")
+        return None
+    env = dict(os.environ, CELL_HOME=str(ROOT / "out" / "bench_sim_home"))
+    t0 = time.perf_counter()
+    res = subprocess.run([str(ROOT / ".venv" / "bin" / "cell"), "run", str(recipe), "--trials", "1"],
+                         capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - t0
+    ok = res.returncode == 0
+    console.print(f"smoke trial (cell run recipes/smoke.yaml --trials 1, process start included): "
+                  f"{wall:.2f} s wall, {'success' if ok else 'FAILED: ' + res.stderr.strip()[-200:]}")
+    return wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats (a rough figure in a few seconds)")
+    args = ap.parse_args()
+    console = Console()
+    console.print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    phys = bench_physics(console, 2.0 if args.quick else 6.0)
+    rend = bench_render(console, 5 if args.quick else 20)
+    smoke = bench_smoke(console)
+    console.print("targets: physics ≥ 5× real time · RGB ≤ 40 ms · smoke trial ≤ 10 s")
+    console.print(f"  physics insertion {phys['insertion_rtf']:.1f}× "
+                  f"({'ok' if phys['insertion_rtf'] >= 5 else 'BELOW TARGET'}); "
+                  f"RGB worst {max(rend.values()):.1f} ms ({'ok' if max(rend.values()) <= 40 else 'ABOVE TARGET'})"
+                  + ("" if smoke is None else f"; smoke {smoke:.1f} s ({'ok' if smoke <= 10 else 'ABOVE TARGET'})"))
+
+
+if __name__ == "__main__":
+    main()
