@@ -50,7 +50,7 @@ from py_trees.common import Status
 from cell.config import CellConfig, load_cell_config
 from cell.devices import open_cell
 from cell.devices.base import Cell
-from cell.errors import CellError, DeviceError, EmergencyStop
+from cell.errors import CellError, ConfigError, DeviceError, EmergencyStop
 from cell.lifecycle import CellLifecycle
 from cell.store import Store
 from skills.base import AttemptRecord, Skill, node_path
@@ -400,40 +400,61 @@ class Runner:
             seed=self.seed, trial_seed=tseed)
         self._run_id = run_id
         self._fault = None
-        self._emit(TrialStarted(self.batch, run_id, trial, self.trials, tseed, recipe.name))
         wall0 = time.monotonic()
         loop: TickLoop | None = None
         duration = 0.0
         try:
+            self._emit(TrialStarted(self.batch, run_id, trial, self.trials, tseed, recipe.name))
             try:
-                cell = self.cell_factory(config, tseed)
-            except DeviceError as e:
-                self.lifecycle.fault()
-                raise _TrialEnd("failure", "device_fault", str(e)) from None
-            self.cell = cell
-            try:
-                sampled = getattr(cell.truth, "sampled", None) if cell.truth is not None else None
-                if sampled:
-                    self.store.set_world(run_id, dict(sampled))
-                py_trees.blackboard.Blackboard.storage.clear()  # nothing leaks from the previous trial's tree
-                root = build_recipe_tree(recipe)
-                recorder = RunRecorder(self.store, run_id, self._attempt_finished)
-                for node in root.iterate():
-                    node.setup(cell=cell, sink=recorder)
-                t0 = cell.clock.now()
-                loop = TickLoop(root, clock=cell.clock, dt=1.0 / config.tick_hz, store=self.store, run_id=run_id,
-                                on_tick=self._emit if self.on_event is not None and self.tick_events else None)
-                self.lifecycle.start()
                 try:
-                    end = self._tick_until_done(cell, loop, recorder, t0)
+                    cell = self.cell_factory(config, tseed)
+                except DeviceError as e:
+                    self.lifecycle.fault()
+                    raise _TrialEnd("failure", "device_fault", str(e)) from None
+                except ConfigError as e:  # a user mistake in the cell config: say it once, run nothing more
+                    self.store.end_run(run_id, "failure", failure_cause="config_error", message=str(e))
+                    self._stop.set()
+                    raise
+                except CellError as e:
+                    raise _TrialEnd("failure", "internal_error", f"opening the cell: {e}") from None
+                except Exception as e:  # a bug in a device implementation: logged, the batch goes on
+                    raise _TrialEnd("failure", "internal_error",
+                                    f"opening the cell: {type(e).__name__}: {e}\n{traceback.format_exc(limit=6)}"
+                                    ) from None
+                self.cell = cell
+                try:
+                    sampled = getattr(cell.truth, "sampled", None) if cell.truth is not None else None
+                    if sampled:
+                        self.store.set_world(run_id, dict(sampled))
+                    py_trees.blackboard.Blackboard.storage.clear()  # nothing leaks from the previous trial
+                    root = build_recipe_tree(recipe)
+                    recorder = RunRecorder(self.store, run_id, self._attempt_finished)
+                    for node in root.iterate():
+                        node.setup(cell=cell, sink=recorder)
+                    t0 = cell.clock.now()
+                    loop = TickLoop(root, clock=cell.clock, dt=1.0 / config.tick_hz, store=self.store,
+                                    run_id=run_id,
+                                    on_tick=self._emit if self.on_event is not None and self.tick_events else None)
+                    self.lifecycle.start()
+                    try:
+                        end = self._tick_until_done(cell, loop, recorder, t0)
+                    finally:
+                        duration = cell.clock.now() - t0
                 finally:
-                    duration = cell.clock.now() - t0
-            finally:
-                self._close_cell(cell, loop)
-        except _TrialEnd as e:
-            end = e
-        except CellError as e:  # e.g. a tree that cannot be built for this cell: the trial fails, with the reason
-            end = _TrialEnd("failure", "internal_error", str(e))
+                    self._close_cell(cell, loop)
+            except _TrialEnd as e:
+                end = e
+            except ConfigError:
+                raise
+            except CellError as e:  # e.g. a tree that cannot be set up on this cell: the trial fails, with why
+                end = _TrialEnd("failure", "internal_error", str(e))
+        except BaseException as e:  # never leave the row `running` while this process lives on
+            if not isinstance(e, ConfigError):
+                self.store.end_run(run_id, "aborted", failure_cause="internal_error",
+                                   message=f"{type(e).__name__}: {e}", duration_s=round(duration, 6),
+                                   wall_s=round(time.monotonic() - wall0, 6))
+            self._finish_lifecycle()
+            raise
         self._finish_lifecycle()
         self.store.end_run(run_id, end.outcome, failure_cause=end.cause, message=end.message,
                            duration_s=round(duration, 6), wall_s=round(time.monotonic() - wall0, 6),

@@ -343,3 +343,48 @@ def test_ctrl_c_stops_cleanly_with_robot_stopped(tmp_path):
     assert attempts[-1]["outcome"] == "interrupted" and attempts[-1]["cause"] == "interrupted"
     assert store.run(1)["outcome"] == "stopped" and store.run(1)["ended"]
     store.close()
+
+
+def test_cell_open_errors(store, cell_yaml):
+    from cell.errors import ConfigError
+
+    def bad_config(config, seed):
+        raise ConfigError("fake_cell.yaml: sim.cable.length: must be > 0")
+
+    with pytest.raises(ConfigError, match="sim.cable.length"):
+        Runner(TreeRecipe("x", smoke_tree, cell=cell_yaml, trials=3), store=store, cell_factory=bad_config).run()
+    assert [(r["outcome"], r["failure_cause"]) for r in store.db.query("SELECT * FROM runs")] == [
+        ("failure", "config_error")]  # one run, closed; no further trials
+
+    def buggy(config, seed):
+        raise ZeroDivisionError("division by zero")
+
+    summary = Runner(TreeRecipe("x", smoke_tree, cell=cell_yaml, trials=2), store=store, cell_factory=buggy).run()
+    assert [r["failure_cause"] for r in summary["runs"]] == ["internal_error"] * 2
+    assert "ZeroDivisionError" in store.run(summary["runs"][0]["id"])["message"]
+
+
+def test_an_exception_escaping_the_runner_still_closes_the_run(store, cell_yaml):
+    def on_event(e):
+        if isinstance(e, TrialStarted):
+            raise RuntimeError("the UI callback crashed")
+
+    with pytest.raises(RuntimeError):
+        Runner(TreeRecipe("x", smoke_tree, cell=cell_yaml), store=store, cell_factory=FakeCellFactory(),
+               on_event=on_event).run()
+    [row] = store.db.query("SELECT outcome, message FROM runs")
+    assert row["outcome"] == "aborted" and "the UI callback crashed" in row["message"]
+
+
+def test_a_crash_inside_the_tick_loop_fails_the_trial_safely(store, cell_yaml):
+    factory = FakeCellFactory()
+
+    def on_event(e):
+        if isinstance(e, Tick) and e.tick == 3:
+            raise RuntimeError("the UI callback crashed")
+
+    summary = Runner(TreeRecipe("x", smoke_tree, cell=cell_yaml), store=store, cell_factory=factory,
+                     on_event=on_event).run()
+    assert summary["runs"][0]["failure_cause"] == "internal_error"
+    assert "the UI callback crashed" in store.run(summary["runs"][0]["id"])["message"]
+    assert factory.cells[0].robot.stops >= 1  # halted: the move in progress was stopped
