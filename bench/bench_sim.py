@@ -8,6 +8,7 @@ Prints:
 
 Targets (issue 3): physics ≥ 5× real time, 640×480 RGB ≤ 40 ms, a smoke trial ≤ 10 s.
 Run: MUJOCO_GL=egl .venv/bin/python bench/bench_sim.py [--quick]
+     MUJOCO_GL=egl .venv/bin/python bench/bench_sim.py --images docs/img   (the pictures of docs/sim.md)
 """
 
 from __future__ import annotations
@@ -70,36 +71,40 @@ def insertion_scene(seed: int = 2):
     return cell, pose, hole
 
 
-def rtf(cell, sim_seconds: float, tick: float = 1 / 50) -> float:
-    """Sim seconds per wall second while ticking the clock."""
+def rtf(cell, sim_seconds: float, tick: float = 1 / 50) -> tuple[float, float]:
+    """(sim seconds per wall second, sim seconds per CPU second of this process) while ticking the clock.
+
+    On a shared machine the wall figure depends on the other processes; the CPU figure is what one idle
+    core would give."""
     n = int(round(sim_seconds / tick))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(n):
         cell.clock.advance(tick)
-    return n * tick / (time.perf_counter() - t0)
+    return n * tick / (time.perf_counter() - t0), n * tick / (time.process_time() - c0)
 
 
 def bench_physics(console: Console, sim_seconds: float) -> dict:
     idle = open_sim_cell(load_cell_config("sim"), seed=2, resolution=(64, 48))
-    idle_rtf = rtf(idle, sim_seconds)
+    idle_rtf, idle_cpu = rtf(idle, sim_seconds)
     idle.close()
     cell, pose, hole = insertion_scene()
     ins = pose.copy()
     ins[:3] += 0.018 * hole[:3, 2]
     cell.robot.move_l(ins, 0.01, 0.5)  # a slow insertion keeps the tip in contact with the hole all along
-    ins_rtf = rtf(cell, sim_seconds)
+    ins_rtf, ins_cpu = rtf(cell, sim_seconds)
     depth = cell.truth.inserted_depth("terminal_1")
-    steps_per_s = ins_rtf / cell.truth.world.dt
+    steps_per_s = ins_cpu / cell.truth.world.dt
     ncon = cell.truth.world.data.ncon
     cell.close()
     t = Table(title="physics (dt 2 ms, 41-vertex 2 mm wire)")
-    for col in ("scene", "real-time factor", "steps/s", "note"):
+    for col in ("scene", "real-time factor (wall)", "per CPU second", "steps/CPU-s", "note"):
         t.add_column(col)
-    t.add_row("idle cell (baseline)", f"{idle_rtf:.1f}×", f"{idle_rtf / 0.002:.0f}", "wire resting, robot still")
-    t.add_row("insertion", f"{ins_rtf:.1f}×", f"{steps_per_s:.0f}",
-              f"wire held, tip {depth * 1000:.1f} mm in, {ncon} contacts; {ins_rtf / idle_rtf:.2f}× the idle speed")
+    t.add_row("idle cell (baseline)", f"{idle_rtf:.1f}×", f"{idle_cpu:.1f}×", f"{idle_cpu / 0.002:.0f}",
+              "wire resting, robot still")
+    t.add_row("insertion", f"{ins_rtf:.1f}×", f"{ins_cpu:.1f}×", f"{steps_per_s:.0f}",
+              f"wire held, tip {depth * 1000:.1f} mm in, {ncon} contacts; {ins_cpu / idle_cpu:.2f}× the idle speed")
     console.print(t)
-    return {"idle_rtf": idle_rtf, "insertion_rtf": ins_rtf}
+    return {"idle_rtf": idle_rtf, "insertion_rtf": ins_rtf, "insertion_cpu": ins_cpu}
 
 
 def bench_render(console: Console, repeats: int) -> dict:
@@ -145,18 +150,58 @@ def bench_smoke(console: Console) -> float | None:
     return wall
 
 
+def write_images(console: Console, out_dir: Path, seed: int = 2) -> None:
+    """The pictures of docs/sim.md: every camera with the wire grasped and its tip at the correction pose,
+    plus the top camera's depth and ground-truth masks."""
+    import cv2
+
+    from cell.devices.sim import view_image
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cell = open_sim_cell(load_cell_config("sim"), seed=seed)
+    scans = {"gripper_scan": view_image(cell, "gripper")}
+    cell.robot.move_l(cell.pose("above_warehouse"), 0.5, 2.0)
+    _run_until(cell, cell.robot.motion_done)
+    scans["gripper_scan"] = view_image(cell, "gripper")
+    pts = cell.truth.centreline()
+    s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+    p = np.array([np.interp(s[-1] - 0.03, s, pts[:, k]) for k in range(3)])
+    d = pts[-1] - pts[-3]
+    rv = (Rotation.from_euler("z", np.arctan2(d[1], d[0])) * DOWN).as_rotvec()
+    _move(cell, np.r_[p + [0, 0, 0.04], rv])
+    _move(cell, np.r_[p, rv], 0.1)
+    cell.gripper.move(0.0, 0.05, 10.0)
+    _run_until(cell, cell.gripper.motion_done)
+    _move(cell, np.r_[p + [0, 0, 0.06], rv], 0.1)
+    _move(cell, cell.pose("correction"))
+    cell.clock.advance(0.5)
+    images = {**scans, "gripper": view_image(cell, "gripper"), "side": view_image(cell, "side"),
+              "top": view_image(cell, "top"), "top_depth": view_image(cell, "top", "depth"),
+              "side_seg": view_image(cell, "side", "seg")}
+    cell.close()
+    for name, img in images.items():
+        path = out_dir / f"sim_{name}.png"
+        cv2.imwrite(str(path), img[..., ::-1])
+        console.print(f"wrote {path}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats (a rough figure in a few seconds)")
+    ap.add_argument("--images", type=Path, default=None,
+                    help="only write the docs pictures (sim_<camera>.png) into this folder")
     args = ap.parse_args()
     console = Console()
+    if args.images is not None:
+        write_images(console, args.images)
+        return
     console.print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     phys = bench_physics(console, 2.0 if args.quick else 6.0)
     rend = bench_render(console, 5 if args.quick else 20)
     smoke = bench_smoke(console)
     console.print("targets: physics ≥ 5× real time · RGB ≤ 40 ms · smoke trial ≤ 10 s")
-    console.print(f"  physics insertion {phys['insertion_rtf']:.1f}× "
-                  f"({'ok' if phys['insertion_rtf'] >= 5 else 'BELOW TARGET'}); "
+    console.print(f"  physics insertion {phys['insertion_rtf']:.1f}× wall, {phys['insertion_cpu']:.1f}× per CPU second "
+                  f"({'ok' if phys['insertion_rtf'] >= 5 else 'wall BELOW TARGET'}); "
                   f"RGB worst {max(rend.values()):.1f} ms ({'ok' if max(rend.values()) <= 40 else 'ABOVE TARGET'})"
                   + ("" if smoke is None else f"; smoke {smoke:.1f} s ({'ok' if smoke <= 10 else 'ABOVE TARGET'})"))
 
