@@ -136,7 +136,7 @@ def test_cli_serves_a_fake_and_refuses_a_taken_address(fake_ur):
 
 def run_smoke(tmp_path, host, on_attempt=None, lifecycle=None):
     store = Store(tmp_path / "cell.db")
-    recipe = load_recipe(ROOT / "recipes" / "smoke.yaml")
+    recipe = load_recipe(ROOT / "recipes" / "smoke.yaml", overrides={"speed": 0.5, "settle_s": 0.2})
 
     def on_event(ev):
         if on_attempt and isinstance(ev, AttemptFinished):

@@ -50,6 +50,7 @@ def test_connects_and_reads_pose_joints_and_status(robot, fake_ur):
     line = robot.status()
     assert "PolyScope 5.11.6" in line and "serial 20205500001" in line and "script running" in line
     assert not robot.protective_stopped() and not robot.emergency_stopped()
+    assert robot.robot_mode() == "RUNNING" and robot.safety_mode() == "NORMAL"
 
 
 def test_async_move_l_reports_progress_and_arrives(robot, fake_ur):
@@ -164,6 +165,7 @@ def test_protective_stop_during_a_move_fails_cleanly_and_recovers(robot, fake_ur
     assert time.monotonic() - t0 < 1.0
     assert "\n" not in str(err.value) and str(err.value).startswith("robot: ")
     assert robot.protective_stopped()
+    assert robot.safety_mode() == "PROTECTIVE_STOP" and robot.robot_mode() == "IDLE"
     assert not fake_ur.state()["moving"]
     with pytest.raises(DeviceError, match="protective stop"):
         robot.move_l(robot.tcp_pose())
@@ -182,6 +184,7 @@ def test_emergency_stop_raises_emergency_stop(robot, fake_ur):
             robot.motion_done()
             time.sleep(0.005)
     assert robot.emergency_stopped()
+    assert robot.safety_mode() == "ROBOT_EMERGENCY_STOP" and robot.robot_mode() == "POWER_OFF"
     robot.stop_l()  # stopping an e-stopped arm is a no-op, not another error
 
 

@@ -403,6 +403,21 @@ class URRobot(Robot):
         self._check_faults(self._state())
         self._command("zero_ft")
 
+    ROBOT_MODES = {-1: "NO_CONTROLLER", 0: "DISCONNECTED", 1: "CONFIRM_SAFETY", 2: "BOOTING", 3: "POWER_OFF",
+                   4: "POWER_ON", 5: "IDLE", 6: "BACKDRIVE", 7: "RUNNING", 8: "UPDATING_FIRMWARE"}
+    SAFETY_MODES = {1: "NORMAL", 2: "REDUCED", 3: "PROTECTIVE_STOP", 4: "RECOVERY", 5: "SAFEGUARD_STOP",
+                    6: "SYSTEM_EMERGENCY_STOP", 7: "ROBOT_EMERGENCY_STOP", 8: "VIOLATION", 9: "FAULT"}
+
+    def robot_mode(self) -> str:
+        """The controller's robot mode by UR's name (RUNNING, IDLE, POWER_OFF, …)."""
+        mode = self._state()["robot_mode"]
+        return self.ROBOT_MODES.get(mode, f"mode {mode}")
+
+    def safety_mode(self) -> str:
+        """The controller's safety mode by UR's name (NORMAL, PROTECTIVE_STOP, ROBOT_EMERGENCY_STOP, …)."""
+        mode = self._state()["safety_mode"]
+        return self.SAFETY_MODES.get(mode, f"mode {mode}")
+
     def protective_stopped(self) -> bool:
         return bool(self._state()["safety_bits"] & (1 << SAFETY_BIT_PROTECTIVE))
 

@@ -11,8 +11,6 @@ import signal
 import sys
 import threading
 
-from cell.sim.fake_ur.server import (CONTROL_PORT, DASHBOARD_PORT, GRIPPER_PORT, RTDE_PORT, SCRIPT_PORT,
-                                     FakeUR)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -25,6 +23,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="width (m) of an object between the gripper fingers (closing stops on it)")
     ap.add_argument("--activation-time", type=float, default=0.2, help="gripper activation time (s)")
     args = ap.parse_args(argv)
+    if not args.host.startswith("127."):  # before the (slow) imports: refuse at once
+        print(f"error: the fake UR controller serves loopback addresses only (127.0.0.N), got {args.host!r}",
+              file=sys.stderr)
+        return 2
+    from cell.sim.fake_ur.server import (CONTROL_PORT, DASHBOARD_PORT, GRIPPER_PORT, RTDE_PORT, SCRIPT_PORT,
+                                         FakeUR)
+
     try:
         fake = FakeUR(args.host, rate_hz=args.rate, contact_z=args.contact_z, activation_time=args.activation_time)
         fake.gripper.set_object(args.object_width)
