@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import socket
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import py_trees
@@ -336,3 +339,22 @@ def test_a_protective_stop_fails_the_skill_with_device_fault(robot, fake_ur):
         time.sleep(0.01)
     assert skill.status == Status.FAILURE
     assert skill.record.cause == "device_fault" and "protective stop" in skill.record.message
+
+
+def test_a_killed_parent_does_not_leave_a_move_running(tmp_path, fake_ur):
+    """The driver process stops the arm when its parent dies mid-move (SIGKILL: no cleanup ran)."""
+    script = tmp_path / "parent.py"
+    script.write_text(
+        "import os, sys, time\n"
+        f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
+        "from fixtures.fake_ur import make_robot\n"
+        "r = make_robot(sys.argv[1]); r.connect()\n"
+        "t = r.tcp_pose(); t[0] -= 0.2\n"
+        "r.move_l(t, 0.05, 0.5)\n"
+        "time.sleep(0.3)\n"
+        "os.kill(os.getpid(), 9)\n")
+    fake_ur.clear()
+    res = subprocess.run([sys.executable, str(script), fake_ur.host], capture_output=True, timeout=30)
+    assert res.returncode == -9
+    # a 0.2 m move at 0.05 m/s would take 4 s; the driver saw its pipe close and sent stopL
+    eventually(lambda: not fake_ur.state()["moving"], timeout=2.0)

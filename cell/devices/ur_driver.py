@@ -94,22 +94,27 @@ def main() -> int:
         "set_digital_out": lambda i, v: io.setStandardDigitalOut(i, v),
         "recover": recover,
     }
+    def close_clients() -> None:
+        for client in (ctrl, io, recv, dash):
+            try:
+                client.disconnect()
+            except Exception:
+                pass
+
     conn.send(("ready", {}))
     while True:
         try:
             op, args = conn.recv()
         except (EOFError, OSError):
-            break
-        if op == "close":
-            for client in (ctrl, io, recv):
-                try:
-                    client.disconnect()
-                except Exception:
-                    pass
+            # the parent is gone (killed, crashed): do not leave a move running unattended
             try:
-                dash.disconnect()
+                ctrl.stopL(2.0)
             except Exception:
                 pass
+            close_clients()
+            break
+        if op == "close":
+            close_clients()
             conn.send(("ok", None))
             break
         try:
