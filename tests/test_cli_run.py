@@ -1,7 +1,7 @@
 """`cell run / runs / show / stats` through click's CliRunner: JSON shapes, tables, errors as one line.
 
-Most tests run on the fake cell (cell.runner.open_cell patched); `test_smoke_recipe_on_the_sim_cell` runs
-recipes/smoke.yaml on the real simulated cell, as the README's main command does.
+Most tests run on the fake cell (cell.runner.open_cell patched); the tests on the real simulated cell
+(recipes/smoke.yaml, a slow recipe killed or interrupted) run `cell run` as a subprocess.
 """
 
 import json
@@ -154,10 +154,15 @@ def test_every_command_has_help():
 
 
 def test_smoke_recipe_on_the_sim_cell(cell_home):
-    res = invoke("run", ROOT / "recipes" / "smoke.yaml", "--trials", 3, "--json")
-    assert res.exit_code == 0, res.output
-    summary = json.loads(res.stdout)
+    # the README's command, as a subprocess: it also keeps MuJoCo's EGL context out of the pytest process
+    # (importing triton — torch.optim does — after an EGL renderer exists segfaults the process)
+    proc = subprocess.run([str(ROOT / ".venv" / "bin" / "cell"), "run", str(ROOT / "recipes" / "smoke.yaml"),
+                           "--trials", "3", "--json"], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "CELL_HOME": str(cell_home)})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads(proc.stdout)
     assert summary["successes"] == 3, summary
+    assert "trial 3/3" in proc.stderr
     con = sqlite3.connect(cell_home / "cell.db")
     for run in summary["runs"]:
         n_attempts = con.execute("SELECT COUNT(*) FROM attempts WHERE run = ? AND outcome = 'success'",
@@ -175,7 +180,6 @@ def test_smoke_recipe_on_the_sim_cell(cell_home):
     assert len(set(seeds)) == 3
     [stats] = json.loads(invoke("stats", "--json").stdout)
     assert (stats["recipe"], stats["runs"], stats["successes"], stats["rate"]) == ("smoke", 3, 3, 1.0)
-
 
 
 SLOW_SIM_RECIPE = """\
