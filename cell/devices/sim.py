@@ -110,7 +110,7 @@ class SimRobot(Robot):
         self._dout: dict[int, bool] = {}
         self._din: dict[int, bool] = {}
         world.set_target_quat(self._p_cmd, self._quat_cmd)
-        world.add_controller(self._control)
+        world.add_controller(self._plan)
         world.add_post_step(self._after_tick)
 
     # --- kinematics ---------------------------------------------------------------------------
@@ -228,29 +228,55 @@ class SimRobot(Robot):
         self._path = None
         self._brake_decel = max(decel, 1e-3)
 
-    # --- per-step control (runs before every mj_step) ------------------------------------------
-    def _control(self, w: World) -> None:
+    # --- control: planned once per clock tick, applied before every mj_step ----------------------
+    def _plan(self, w: World, n: int):
         if self._mode == "idle":
-            if self._still:
-                return  # the target holds still: nothing to write
-            self._v_lin = np.zeros(3)
-            self._v_ang = np.zeros(3)
-            self._still = True
-            return
+            if not self._still:
+                self._v_lin = np.zeros(3)
+                self._v_ang = np.zeros(3)
+                self._still = True
+            return None  # the target holds still: nothing to write
         self._still = False
+        if self._mode != "path":
+            return self._control_step  # velocity modes integrate step by step
         dt = w.dt
+        P, Q, U = self._path.at_many(w.time + dt * np.arange(1, n + 1) - self._t_start)
+        prev_p, prev_q = (P[-2], Q[-2]) if n >= 2 else (self._p_cmd, self._quat_cmd)
+        self._p_cmd, self._quat_cmd, self._progress = P[-1].copy(), Q[-1].copy(), float(U[-1])
+        self._track_velocity(prev_p, prev_q, dt)
+        if U[-1] >= 1.0:
+            self._mode = "idle"
+            self._q_cmd = self._q_goal
+        pos, quat, i = w.data.mocap_pos, w.data.mocap_quat, w.mocap
+
+        def per_step(k: int) -> None:
+            pos[i] = P[k]
+            quat[i] = Q[k]
+
+        return per_step
+
+    def _track_velocity(self, p_old: np.ndarray, q_old: np.ndarray, dt: float) -> None:
+        """Commanded TCP velocity from the last two targets (for stop_l braking and speed_l continuity)."""
+        self._v_lin = (self._p_cmd - p_old) / dt
+        # angular velocity from q_new ⊗ conj(q_old) ≈ [1, ω·dt/2] (vector part, written out for speed)
+        w1, x1, y1, z1 = self._quat_cmd
+        w2, x2, y2, z2 = q_old
+        sgn = 2.0 / dt if (w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2) >= 0 else -2.0 / dt
+        self._v_ang = sgn * np.array([-w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2,
+                                      -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2,
+                                      -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2])
+
+    def _control_step(self, k: int) -> None:
+        """speed_l / servo_l / stop_l: integrate the commanded target by one physics step."""
+        w = self._w
+        dt = w.dt
+        t = w.time
         p_old, q_old = self._p_cmd, self._quat_cmd
-        if self._mode == "path":
-            p, quat, u = self._path.at(w.time + dt - self._t_start)
-            self._p_cmd, self._quat_cmd, self._progress = p, quat, u
-            if u >= 1.0:
-                self._mode = "idle"
-                self._q_cmd = self._q_goal
-        elif self._mode == "speed":
-            if self._speed_until is not None and w.time >= self._speed_until:
+        if self._mode == "speed":
+            if self._speed_until is not None and t >= self._speed_until:
                 self._speed_cmd = np.zeros(6)
             self._integrate_velocity(self._speed_cmd, self._speed_accel, dt)
-            if self._speed_until is not None and w.time >= self._speed_until and not self._moving():
+            if self._speed_until is not None and t >= self._speed_until and not self._moving():
                 self._mode = "idle"
         elif self._mode == "servo":
             goal_p, goal_q = self._servo_goal
@@ -261,18 +287,11 @@ class SimRobot(Robot):
             ang = motion.quat_angle(self._quat_cmd, goal_q)
             a_step = (self.limits.max_linear_speed / motion.ROT_RADIUS) * dt
             self._quat_cmd = goal_q.copy() if ang <= a_step else motion.slerp(self._quat_cmd, goal_q, a_step / ang)
+            self._track_velocity(p_old, q_old, dt)
         elif self._mode == "brake":
             self._integrate_velocity(np.zeros(6), self._brake_decel, dt)
             if not self._moving():
                 self._mode = "idle"
-        self._v_lin = (self._p_cmd - p_old) / dt
-        # angular velocity from q_new ⊗ conj(q_old) ≈ [1, ω·dt/2] (vector part, written out for speed)
-        w1, x1, y1, z1 = self._quat_cmd
-        w2, x2, y2, z2 = q_old
-        sgn = 2.0 / dt if (w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2) >= 0 else -2.0 / dt
-        self._v_ang = sgn * np.array([-w1 * x2 + x1 * w2 - y1 * z2 + z1 * y2,
-                                      -w1 * y2 + x1 * z2 + y1 * w2 - z1 * x2,
-                                      -w1 * z2 - x1 * y2 + y1 * x2 + z1 * w2])
         w.set_target_quat(self._p_cmd, self._quat_cmd)
 
     def _moving(self) -> bool:
@@ -404,7 +423,7 @@ class SimGripper(Gripper):
         self._set_force(self._force)
         world.data.qpos[world.finger_qadr] = start / 2
         world.data.ctrl[world.gripper_act] = start / 2
-        world.add_controller(self._control)
+        world.add_controller(self._plan)
 
     def connect(self) -> None:
         self._connected = True
@@ -440,25 +459,33 @@ class SimGripper(Gripper):
     def _ramping(self) -> bool:
         return abs(self._ref - self._target) > 1e-9
 
-    def _control(self, w: World) -> None:
-        step = self._rate * w.dt
-        d = self._target - self._ref
-        self._ref = self._target if abs(d) <= step else self._ref + np.sign(d) * step
+    def _plan(self, w: World, n: int):
+        """Once per tick: a ramp of finger targets at the commanded speed, or — once stopped short of the
+        target on an object — a squeeze with exactly the set force (the forcerange clips it), as a Robotiq
+        keeps its force on a detected object."""
+        act = w.gripper_act
+        if self._ramping():
+            self._blocked = False
+            step = self._rate * w.dt
+            d = self._target - self._ref
+            k = np.arange(1, n + 1)
+            refs = self._ref + np.sign(d) * np.minimum(k * step, abs(d))
+            self._ref = float(refs[-1]) if abs(refs[-1] - self._target) > 1e-12 else self._target
+            ctrl = w.data.ctrl
+
+            def per_step(i: int) -> None:
+                ctrl[act] = refs[i]
+
+            return per_step
         q = self._q()
         qd = float(w.data.qvel[w.finger_dof])
         err = q - self._target
-        if self._ramping():
-            self._blocked = False
-        elif not self._blocked and abs(err) > self.BLOCKED and abs(qd) < 1e-3:
+        if not self._blocked and abs(err) > self.BLOCKED and abs(qd) < 1e-3:
             self._blocked = True  # stalled short of the target: an object is between the fingers
         elif self._blocked and abs(err) < self.BLOCKED / 2:
             self._blocked = False  # the object is gone (slipped out)
-        ctrl = self._ref
-        if self._blocked:
-            # squeeze with exactly the set force (the forcerange clips it), as a Robotiq keeps its force
-            # on a detected object
-            ctrl = q - np.sign(err) * 3.0 * self._force / FINGER_KP
-        w.data.ctrl[w.gripper_act] = ctrl
+        w.data.ctrl[act] = q - np.sign(err) * 3.0 * self._force / FINGER_KP if self._blocked else self._target
+        return None
 
     def width(self) -> float:
         return 2 * self._q()

@@ -57,6 +57,18 @@ class Trapezoid:
         """Fraction of the path done at time t, in [0, 1]."""
         return 1.0 if self.length <= 0 else float(np.clip(self.s(t) / self.length, 0.0, 1.0))
 
+    def u_many(self, t: np.ndarray) -> np.ndarray:
+        """`u` at many times (vectorised)."""
+        t = np.asarray(t, float)
+        if self.length <= 0:
+            return np.ones_like(t)
+        a, ta, tf, T = self.amax, self.t_acc, self.t_flat, self.duration
+        tc = np.clip(t, 0.0, T)
+        td = T - tc
+        s = np.where(tc < ta, 0.5 * a * tc * tc,
+                     np.where(tc < ta + tf, 0.5 * a * ta * ta + self.v_peak * (tc - ta), self.length - 0.5 * a * td * td))
+        return np.clip(s / self.length, 0.0, 1.0)
+
 
 def quat_from_R(R: np.ndarray) -> np.ndarray:
     """3×3 rotation → unit quaternion (w, x, y, z) (Shepperd's method)."""
@@ -95,6 +107,20 @@ def slerp(q0: np.ndarray, q1: np.ndarray, u: float) -> np.ndarray:
         return q / np.linalg.norm(q)
     th = np.arccos(np.clip(d, -1, 1))
     return (np.sin((1 - u) * th) * q0 + np.sin(u * th) * q1) / np.sin(th)
+
+
+def slerp_many(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """`slerp` for many fractions at once: (n,) → (n, 4)."""
+    if np.dot(q0, q1) < 0:
+        q1 = -q1
+    d = float(np.clip(np.dot(q0, q1), -1.0, 1.0))
+    u = np.asarray(u, float)[:, None]
+    if d > 0.9995:
+        q = q0 + u * (q1 - q0)
+    else:
+        th = np.arccos(d)
+        q = (np.sin((1 - u) * th) * q0 + np.sin(u * th) * q1) / np.sin(th)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 def quat_angle(q0: np.ndarray, q1: np.ndarray) -> float:
@@ -136,6 +162,11 @@ class LinearPath:
         p, q = self.at_u(u)
         return p, q, u
 
+    def at_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions (n, 3), quaternions (n, 4) and fractions (n,) at many times."""
+        u = self.profile.u_many(t)
+        return self.p0 + u[:, None] * (self.p1 - self.p0), slerp_many(self.q0, self.q1, u), u
+
 
 class JointPath:
     """moveJ: joints move together on one trapezoid over the largest joint change; the TCP follows FK."""
@@ -153,3 +184,8 @@ class JointPath:
         u = self.profile.u(t)
         T = self.fk_tcp(self.joints(u))
         return T[:3, 3].copy(), quat_from_R(T[:3, :3]), u
+
+    def at_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        u = self.profile.u_many(t)
+        Ts = [self.fk_tcp(self.joints(x)) for x in u]
+        return (np.array([T[:3, 3] for T in Ts]), np.array([quat_from_R(T[:3, :3]) for T in Ts]), u)

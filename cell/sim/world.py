@@ -41,7 +41,7 @@ class World:
         self.sample = sample
         self.xml = xml
         self.dt = float(self.model.opt.timestep)
-        self._controllers: list[Callable[[World], None]] = []
+        self._controllers: list[Callable] = []
         self._post_tick: list[Callable[[World], None]] = []
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._carry = 0.0
@@ -62,8 +62,10 @@ class World:
     def time(self) -> float:
         return float(self.data.time)
 
-    def add_controller(self, fn: Callable[["World"], None]) -> None:
-        """``fn(world)`` runs before every physics step (set mocap targets, actuator commands)."""
+    def add_controller(self, fn: Callable[["World", int], Callable[[int], None] | None]) -> None:
+        """``fn(world, n)`` runs at the start of every `step` call that will take ``n`` physics steps; it may
+        return ``per_step(k)``, called before mj_step number k (0 … n−1) of that call. Planning a whole tick
+        at once keeps Python out of the inner loop (set mocap targets, actuator commands)."""
         self._controllers.append(fn)
 
     def add_post_step(self, fn: Callable[["World"], None]) -> None:
@@ -76,10 +78,12 @@ class World:
         n = int(np.floor(self._carry / self.dt + 1e-9))
         self._carry -= n * self.dt
         m, d = self.model, self.data
-        for _ in range(n):
-            for fn in self._controllers:
-                fn(self)
-            mujoco.mj_step(m, d)
+        if n > 0:
+            per_step = [cb for cb in (fn(self, n) for fn in self._controllers) if cb is not None]
+            for k in range(n):
+                for cb in per_step:
+                    cb(k)
+                mujoco.mj_step(m, d)
         if not np.all(np.isfinite(d.qpos)):
             raise RuntimeError("sim: physics diverged (non-finite state)")
         for fn in self._post_tick:
@@ -127,9 +131,9 @@ class World:
         if d.ncon == 0:
             return np.zeros(0, int), np.zeros(0)
         geoms = d.contact.geom[: d.ncon]
-        as2 = np.isin(geoms[:, 1], self._finger_list)
-        as1 = np.isin(geoms[:, 0], self._finger_list)
-        idx = np.flatnonzero(as1 | as2)
+        a, b = self._finger_list
+        as2 = (geoms[:, 1] == a) | (geoms[:, 1] == b)
+        idx = np.flatnonzero(as2 | (geoms[:, 0] == a) | (geoms[:, 0] == b))
         return idx, np.where(as2[idx], 1.0, -1.0)
 
     def hand_wrench(self, point: np.ndarray) -> np.ndarray:
@@ -139,10 +143,20 @@ class World:
         idx, sign = self._finger_contact_ids()
         if len(idx) == 0:
             return w
-        forces = np.array([sg * self._contact_force_world(int(i)) for i, sg in zip(idx, sign)])
-        arms = self.data.contact.pos[idx] - point
+        m, d = self.model, self.data
+        f6 = np.zeros(6)
+        frames = d.contact.frame[idx].reshape(-1, 3, 3)
+        normal_frame = np.empty((len(idx), 3))
+        for j, i in enumerate(idx):
+            mujoco.mj_contactForce(m, d, int(i), f6)
+            normal_frame[j] = f6[:3]
+        # force on geom2 in world coordinates: frame rows are the contact axes (normal first)
+        forces = np.einsum("nij,ni->nj", frames, normal_frame) * sign[:, None]
+        r = d.contact.pos[idx] - point
         w[:3] = forces.sum(axis=0)
-        w[3:] = np.cross(arms, forces).sum(axis=0)  # one vectorised cross for all contacts
+        w[3] = float(np.sum(r[:, 1] * forces[:, 2] - r[:, 2] * forces[:, 1]))
+        w[4] = float(np.sum(r[:, 2] * forces[:, 0] - r[:, 0] * forces[:, 2]))
+        w[5] = float(np.sum(r[:, 0] * forces[:, 1] - r[:, 1] * forces[:, 0]))
         return w
 
     def finger_contacts(self) -> dict[str, Any]:
