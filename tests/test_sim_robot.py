@@ -153,8 +153,8 @@ def test_gripper_opens_to_width_without_object(cell):
 def test_protective_stop_on_excess_force_blocks_motion(cell):
     r = cell.robot
     r.opts = r.opts.model_copy(update={"protective_stop_force": 0.5})
-    _grasp_point(cell)
-    tip0, tip1 = _grasp_and_lift(cell, force=2.0)  # grasping presses on the wire … and lifts it
+    _grasp_and_lift(cell, force=2.0)
+    assert not r.protective_stopped()  # grasping and lifting stay below 0.5 N
     # pulling the clamped wire hard along its length exceeds 0.5 N
     r.move_l(np.r_[cell.truth.tip_pose().position + [0.2, 0, 0.05], DOWN], 0.05, 0.5)
     run_until(cell, lambda: r.protective_stopped() or r.motion_done())
@@ -163,3 +163,27 @@ def test_protective_stop_on_excess_force_blocks_motion(cell):
         r.move_l(cell.pose("home"))
     r.unlock_protective_stop()
     r.move_l(r.tcp_pose() + [0, 0, 0.01, 0, 0, 0])
+
+
+def test_servo_l_follows_a_streamed_target(cell):
+    r = cell.robot
+    p0 = r.tcp_pose()
+    for i in range(1, 51):  # one target per tick, 1 mm apart along y: 5 cm/s
+        target = p0 + [0, 0.001 * i, 0, 0, 0, 0]
+        r.servo_l(target, time=1 / 50)
+        cell.clock.advance(1 / 50)
+        assert np.linalg.norm(r.tcp_pose()[:3] - target[:3]) < 0.003  # tracks within a few mm
+    cell.clock.advance(0.3)
+    assert pose_error(r.tcp_pose(), p0 + [0, 0.05, 0, 0, 0, 0])[0] < 5e-4
+    r.stop_l()
+    run_until(cell, r.motion_done, timeout=1.0)
+
+
+def test_move_j_outside_the_joint_limits_or_workspace_is_refused(cell):
+    r = cell.robot
+    q = r.joint_positions()
+    with pytest.raises(UnreachableError, match="joint limits"):
+        r.move_j(q + [7.0, 0, 0, 0, 0, 0])
+    with pytest.raises(SafetyError, match="workspace"):
+        r.move_j([0.0, -1.57, 0.0, -1.57, 0.0, 0.0])  # arm straight up: TCP above the workspace box
+    assert r.motion_done()
