@@ -245,7 +245,8 @@ class _TrialEnd(Exception):
 
 
 class Runner:
-    """Runs the trials of one recipe and logs them.
+    """Runs the trials of one recipe and logs them. One Runner per batch: a stop request sticks to it, so
+    make a new Runner (passing the same ``lifecycle``) for the next batch.
 
     Args:
         recipe: a `cell.recipes.Recipe` (YAML) or a `TreeRecipe` (Python).
