@@ -214,22 +214,37 @@ def to_gripper(T_base_g: np.ndarray, p_base: np.ndarray) -> np.ndarray:
 
 
 def image_tip(instances: list[CableInstance], toward: tuple[float, float], window_px: float,
-              index: int | None = None) -> tuple[np.ndarray, np.ndarray, CableInstance] | None:
+              index: int | None = None, near_px: np.ndarray | None = None,
+              near_radius_px: float = 60.0) -> tuple[np.ndarray, np.ndarray, CableInstance] | None:
     """The tip in an image: (point px, unit direction px out of the cable, instance), or None.
 
     The tip is the endpoint farthest along ``toward`` (seed 001: min row in the gripper camera, min column in
-    the side camera). Its direction is a least-squares line over the last ``window_px`` of centreline — a long
-    chord averages out pixel noise, and the wire's last segment is straight. The point is moved back by the
-    wire's radius: the mask ends at the rounded end cap, the tip is the centre of the cut face.
+    the side camera). With ``near_px`` (where the tip is expected, e.g. the grasp-time model projected) only
+    endpoints within ``near_radius_px`` of it compete (None if there is none) — the rest of
+    a grasped wire hangs in view too, and a finger may cut it into pieces. Its direction is a least-squares
+    line over the last ``window_px`` of centreline — a long chord averages out pixel noise, and the wire's
+    last segment is straight. The point is moved back by the wire's radius: the mask ends at the rounded end
+    cap, the tip is the centre of the cut face.
     """
     from perception.tip import select_tip
 
-    tip = select_tip(instances, toward=toward, instance_index=index)
-    if not tip.ok:
-        return None
-    inst = instances[tip.instance_index]
+    if near_px is None:
+        tip = select_tip(instances, toward=toward, instance_index=index)
+        if not tip.ok:
+            return None
+        inst, end = instances[tip.instance_index], tip.point_px
+    else:
+        ends = [(float(np.linalg.norm(e - near_px)), float(e @ np.asarray(toward, float)), i, e)
+                for i, inst in enumerate(instances) for e in inst.endpoints]
+        if not ends:
+            return None
+        close = [e for e in ends if e[0] <= near_radius_px]
+        if not close:
+            return None
+        _, _, i, end = max(close, key=lambda e: e[1])
+        inst = instances[i]
     pts = inst.points
-    if np.linalg.norm(pts[0] - tip.point_px) < np.linalg.norm(pts[-1] - tip.point_px):
+    if np.linalg.norm(pts[0] - end) < np.linalg.norm(pts[-1] - end):
         pts = pts[::-1]  # now pts[-1] is the tip
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     sel = s >= s[-1] - window_px

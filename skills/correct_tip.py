@@ -26,6 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from cell.errors import ConfigError
 from cell.geometry import pose_to_T
+from perception.triangulate import project_points
 from skills import keys
 from skills._dlo import (TipInGripper, bb_get, blackboard, correction_angles, image_tip, perceive, pick_by_colour,
                          pixel_ray, ray_plane, to_gripper)
@@ -54,6 +55,8 @@ class CorrectTip(Skill):
         speed: float = Field(0.25, gt=0, description="TCP speed to the correction pose, m/s")
         settle_s: float = Field(0.6, ge=0, description="cell seconds for the hanging wire to calm down")
         tip_window_m: float = Field(0.006, gt=0, description="wire length the tip direction is fitted over, m")
+        search_radius_m: float = Field(0.008, gt=0, description="tip searched this close to the grasp-time model, m")
+        max_angle_deg: float = Field(35.0, gt=0, description="a larger α or β is taken as a misdetection")
         method: str = Field("classical", description="segmentation method")
 
     causes = ("no_grasp", "tip_not_found")
@@ -86,9 +89,15 @@ class CorrectTip(Skill):
             if not res.ok or not res.instances:
                 self._save(fg, fs, found)
                 self.fail("tip_not_found", f"{name} camera: {res.reason or 'no wire in view'}")
-            idx = pick_by_colour(res.instances, frame.rgb, colour, 0.2) if colour is not None else None
+            instances = res.instances
+            if colour is not None:
+                instances = [i for i in instances
+                             if pick_by_colour([i], frame.rgb, colour, 0.2) is not None] or instances
             window_px = self._px_per_m(frame, T_bg) * p.tip_window_m
-            tip = image_tip(res.instances, toward, window_px, idx)
+            # where the grasp-time model puts the tip, as a pixel of this camera
+            expected = project_points((T_bg @ np.r_[grasp["tip_g"], 1.0])[None, :3], frame.K, frame.T_base_cam)[0]
+            tip = image_tip(instances, toward, window_px, near_px=expected,
+                            near_radius_px=p.search_radius_m * self._px_per_m(frame, T_bg))
             if tip is None:
                 self._save(fg, fs, found)
                 self.fail("tip_not_found", f"{name} camera: no wire tip")
@@ -99,6 +108,10 @@ class CorrectTip(Skill):
             self._save(fg, fs, found)
             self.fail("tip_not_found", "the two cameras' tip rays do not meet the wire's plane")
         alpha, beta = correction_angles(tip_g.direction)
+        if max(abs(alpha), abs(beta)) > np.radians(p.max_angle_deg):
+            self._save(fg, fs, found)
+            self.fail("tip_not_found", f"implausible tip direction (α {np.degrees(alpha):.0f}°, β "
+                                       f"{np.degrees(beta):.0f}°): the tip was likely misdetected")
         nominal = TipInGripper(position=np.array([grasp["distance_from_tip"], 0.0, 0.0]),
                                direction=np.array([1.0, 0.0, 0.0]))
         used = TipInGripper(position=tip_g.position if p.position else nominal.position,

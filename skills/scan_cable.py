@@ -31,10 +31,12 @@ class ScanCable(Skill):
 
     The target is chosen by ``rule``: ``colour`` (the longest instance whose colour is nearest ``colour``) or
     ``nearest`` (the instance with an endpoint nearest to where ``expected_tip``, base-frame metres, projects).
+    A shape shorter than ``min_length_m`` or higher than ``max_height_m`` above the anchor frame (the table) is
+    not believed.
     Measures the views that saw it (``views_found``), the visible length (``length_m``), the tip position and
     direction (base frame), the median triangulation residual (``residual_mm``) and the perception time
     (``perception_ms``). Fails with ``cable_not_found`` when fewer than two views see a matching cable and with
-    ``shape_not_found`` when the views do not triangulate into one consistent shape.
+    ``shape_not_found`` when the views do not triangulate into one consistent, plausible shape.
     """
 
     class Params(BaseModel):
@@ -52,6 +54,8 @@ class ScanCable(Skill):
         method: Literal["classical", "learned"] = Field("classical", description="segmentation method")
         speed: float = Field(0.25, gt=0, description="TCP speed between views, m/s")
         settle_s: float = Field(0.1, ge=0, description="cell seconds to wait before each image")
+        min_length_m: float = Field(0.05, gt=0, description="a shorter 3D shape is not believed, m")
+        max_height_m: float = Field(0.05, gt=0, description="the wire lies at most this high above the anchor, m")
 
     causes = ("cable_not_found", "shape_not_found")
 
@@ -104,6 +108,12 @@ class ScanCable(Skill):
             self.fail("shape_not_found", shape.reason or "triangulation failed")
         points = orient_to_tip(shape.evaluate(300), anchor)
         model = CableModel(points=points, shape=shape, colour=tuple(np.median(colours, axis=0).tolist()))
+        height = float(np.max(points[:, 2] - (anchor[2] if anchor is not None else 0.0)))
+        self.measure(length_m=model.length_m, max_height_m=height)
+        if model.length_m < p.min_length_m or height > p.max_height_m:
+            # near-parallel rays (too short a baseline) put the wire anywhere along them
+            self.fail("shape_not_found", f"implausible 3D shape: {model.length_m * 1000:.0f} mm long, up to "
+                                         f"{height * 1000:.0f} mm above the warehouse (baseline too short?)")
         d = model.tip_direction()
         self.measure(length_m=model.length_m, tip=model.tip, tip_direction=d,
                      residual_mm=float(np.median(shape.residual_m)) * 1000)
