@@ -733,3 +733,22 @@ def sim_info(seed: int, cell_ref: str, sampled: bool) -> None:
     finally:
         cell.close()
 
+
+
+# --- ui ---
+# `cell tui`: the operator terminal UI (cell/ui, docs/tui.md).
+
+@cli.command("tui")
+@click.option("--db", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="the run log (default: $CELL_HOME/cell.db)")
+@click.option("--recipes", "recipes_dir", type=click.Path(file_okay=False, path_type=str), default=None,
+              help="folder of recipes to offer (default: ./recipes, else the recipes shipped with the source)")
+@click.option("--realtime/--no-realtime", default=True, show_default=True,
+              help="default of the 'real time' switch: pace a simulated cell to wall time for watching")
+def tui_cmd(db: str | None, recipes_dir: str | None, realtime: bool) -> None:
+    """The operator terminal UI: pick a recipe and run it, watch its tree, stop or e-stop it, read the
+    history, label outcomes, see success rates. Keys are shown in the footer (1–4 switch screens, F9 e-stop)."""
+    from cell.ui.app import create_app
+
+    app = create_app(db=db, recipes_dir=recipes_dir, realtime=realtime)
+    app.run()

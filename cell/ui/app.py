@@ -56,7 +56,7 @@ from cell.ui.messages import (
 )
 
 #: wall seconds between two tick messages to the UI (status changes in between are merged)
-TICK_MESSAGE_S = 0.05
+TICK_MESSAGE_S = 0.1
 #: recipes shown when no --recipes folder is given and ./recipes does not exist
 DEFAULT_RECIPES_DIR = CELLS_DIR.parent
 
@@ -140,6 +140,7 @@ class CellApp(App):
 
     CSS_PATH = "app.tcss"
     TITLE = "harnesscell"
+    ENABLE_COMMAND_PALETTE = False  # every action has a key in the footer; ctrl+p would only take its space
     HORIZONTAL_BREAKPOINTS = [(0, "-narrow"), (120, "-wide")]
     BINDINGS = [
         Binding("1", "show('recipes')", "Recipes"),
@@ -176,7 +177,6 @@ class CellApp(App):
         self.install_screen(HistoryScreen(), "history")
         self.install_screen(StatsScreen(), "stats")
         self.push_screen("recipes")
-        self.sub_title = f"{self.reader.path}"
 
     def action_show(self, name: str) -> None:
         if self.screen is not self.get_screen(name):

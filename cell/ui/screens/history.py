@@ -12,10 +12,11 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import ModalScreen, Screen
-from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Select, Static
+from textual.widgets import Button, DataTable, Footer, Input, Label, Select, Static
 
 from cell.errors import CellError
 from cell.store.migrations import RUN_OUTCOMES
+from cell.ui.widgets import TitleBar
 from cell.ui.messages import LabelSaved
 from cell.ui.screens.common import measurements_text, outcome_text, short_value, started_text
 
@@ -85,7 +86,7 @@ class HistoryScreen(Screen):
         self.run_id: int | None = None
 
     def compose(self) -> ComposeResult:
-        yield Header()
+        yield TitleBar("History")
         with Horizontal(id="history-filters"):
             yield Select([], prompt="any recipe", id="f-recipe")
             yield Select([(o, o) for o in RUN_OUTCOMES], prompt="any outcome", id="f-outcome")
@@ -97,7 +98,7 @@ class HistoryScreen(Screen):
                 yield Static(id="run-summary")
                 yield DataTable(id="detail-attempts", cursor_type="row", zebra_stripes=True)
                 yield Static(id="detail-artifacts")
-        yield Footer()
+        yield Footer(compact=True)
 
     def on_mount(self) -> None:
         self.query_one("#runs-table", DataTable).add_columns("run", "recipe", "trial", "outcome", "cause",
@@ -160,12 +161,8 @@ class HistoryScreen(Screen):
             self.reload()
 
     def on_input_changed(self, event: Input.Changed) -> None:
-        # an empty or complete date filters at once; anything between waits for Enter
+        # an empty or complete date filters at once (a bad one is a notification); a partial one waits for Enter
         if event.input.id in ("f-since", "f-until") and len(event.value.strip()) in (0, 10):
-            try:
-                _parse_day(event.value, "date")
-            except ValueError:
-                return
             self.reload()
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:

@@ -12,9 +12,10 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import Screen
-from textual.widgets import Button, Checkbox, DataTable, Footer, Header, Input, Label, Static
+from textual.widgets import Button, Checkbox, DataTable, Footer, Input, Label, Static
 
 from cell.errors import CellError
+from cell.ui.widgets import TitleBar
 from cell.ui.messages import StartRequested
 from cell.ui.screens.common import outcome_text, started_text
 
@@ -63,7 +64,7 @@ class RecipesScreen(Screen):
         self.selected: RecipeEntry | None = None
 
     def compose(self) -> ComposeResult:
-        yield Header()
+        yield TitleBar("Recipes")
         with Horizontal(id="recipes-main"):
             with Vertical(id="recipe-list-pane"):
                 yield Label("Recipes", classes="pane-title")
@@ -80,7 +81,7 @@ class RecipesScreen(Screen):
                     yield Input(id="seed", type="integer", value="0", restrict=r"-?[0-9]*")
                     yield Checkbox("real time", value=self.app.realtime_default, id="realtime")
                     yield Button("Start ▶", id="start", variant="success")
-        yield Footer()
+        yield Footer(compact=True)
 
     def on_mount(self) -> None:
         table = self.query_one("#recipe-table", DataTable)

@@ -13,13 +13,11 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Header, Static
+from textual.widgets import DataTable, Footer, Static
 
 from cell.ui.screens.common import measurements_text, outcome_text
-from cell.ui.widgets import CameraPreview, EventLog, LiveTree
+from cell.ui.widgets import STATE_STYLE, CameraPreview, EventLog, LiveTree, TitleBar
 
-STATE_STYLE = {"running": "bold green", "paused": "bold yellow", "estopped": "bold white on red",
-               "faulted": "bold white on dark_orange", "idle": "bold", "offline": "grey50"}
 
 #: attempts listed in the run screen's table (newest first)
 ATTEMPT_ROWS = 50
@@ -43,7 +41,7 @@ class RunScreen(Screen):
     ]
 
     def compose(self) -> ComposeResult:
-        yield Header()
+        yield TitleBar("Run")
         yield Static(id="run-status")
         with Horizontal(id="run-main"):
             with VerticalScroll(id="tree-pane"):
@@ -52,7 +50,7 @@ class RunScreen(Screen):
                 yield DataTable(id="run-attempts", cursor_type="row", zebra_stripes=True)
                 yield CameraPreview(id="preview")
         yield EventLog(id="event-log")
-        yield Footer()
+        yield Footer(compact=True)
 
     ready = False  # composed and mounted (``is_mounted`` only turns True after on_mount)
 

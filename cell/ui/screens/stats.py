@@ -9,10 +9,10 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Header, Label, Select, Static
+from textual.widgets import DataTable, Footer, Label, Select, Static
 
 from cell.ui.screens.common import pct
-from cell.ui.widgets import DayBars, interval_bar
+from cell.ui.widgets import DayBars, TitleBar, interval_bar
 
 
 class StatsScreen(Screen):
@@ -29,20 +29,20 @@ class StatsScreen(Screen):
         self.data: dict[str, list[dict]] = {}
 
     def compose(self) -> ComposeResult:
-        yield Header()
+        yield TitleBar("Stats")
         with Horizontal(id="stats-controls"):
             yield Static(id="stats-mode")
             yield Select([], prompt="all recipes", id="s-recipe")
         with VerticalScroll(id="stats-body"):
             yield Label("Success by recipe", classes="pane-title")
-            yield DataTable(id="by-recipe", zebra_stripes=True, cursor_type="row")
+            yield DataTable(id="by-recipe", zebra_stripes=True, show_cursor=False)
             yield Label("Success by skill", classes="pane-title")
-            yield DataTable(id="by-skill", zebra_stripes=True, cursor_type="row")
+            yield DataTable(id="by-skill", zebra_stripes=True, show_cursor=False)
             yield Label("Failure causes, most frequent first", classes="pane-title")
-            yield DataTable(id="by-cause", zebra_stripes=True, cursor_type="row")
+            yield DataTable(id="by-cause", zebra_stripes=True, show_cursor=False)
             yield Label("Success per day", classes="pane-title")
             yield DayBars(id="by-day")
-        yield Footer()
+        yield Footer(compact=True)
 
     def on_mount(self) -> None:
         self.query_one("#by-recipe", DataTable).add_columns("recipe", "ok/n", "rate", "95% interval", "")

@@ -106,7 +106,7 @@ class CameraPreview(Widget):
 
     def render(self) -> Text:
         cols, rows = self.content_size.width, self.content_size.height - 1  # first line: the caption
-        caption = Text(no_wrap=True, overflow="ellipsis")
+        caption = Text(no_wrap=True, overflow="crop")
         caption.append("camera ", style="grey50")
         caption.append(self.camera or "-", style="bold")
         if len(self.cameras) > 1:
@@ -119,5 +119,5 @@ class CameraPreview(Widget):
                 self.note = f"no preview: cannot read {path.name}"
             else:
                 caption.append(f"  {path.name}", style="grey50")
-                return Text("\n").join([caption, half_block_text(rgb, cols, rows)])
+                return Text("\n", no_wrap=True, overflow="crop").join([caption, half_block_text(rgb, cols, rows)])
         return Text("\n").join([caption, Text(self.note, style="italic grey50")])

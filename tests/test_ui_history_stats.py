@@ -1,0 +1,94 @@
+"""Pilot tests of history and stats: filters, a run's details, operator labels stored beside the original
+outcome, and stats that count labelled or recorded outcomes."""
+
+from __future__ import annotations
+
+import datetime as dt
+
+import pytest
+from textual.widgets import DataTable, Input, Select, Static
+
+from cell.store.queries import run_detail
+from cell.ui.app import create_app
+from cell.ui.screens import AnnotateScreen
+from cell.ui.widgets import DayBars
+from ui_support import SimFactory, select_recipe, wait_for, write_recipes
+
+
+def cells(table: DataTable, col: int) -> list[str]:
+    return [str(table.get_row_at(i)[col]) for i in range(table.row_count)]
+
+
+@pytest.mark.asyncio
+async def test_labels_are_stored_beside_the_outcome_and_stats_count_either(tmp_path):
+    app = create_app(db=tmp_path / "cell.db", recipes_dir=write_recipes(tmp_path / "recipes"),
+                     cell_factory=SimFactory(), realtime=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        assert app.start(tmp_path / "recipes" / "quick.yaml", trials=2, seed=3)
+        await wait_for(pilot, lambda: app.live.finished, what="two quick trials")
+        assert [e["outcome"] for e in app.live.ended] == ["success", "success"]
+        first, second = (e["run_id"] for e in app.live.ended)
+
+        # the recipes list shows the last run and n/N
+        await pilot.press("1")
+        row = app.screen.query_one("#recipe-table", DataTable).get_row_at(select_recipe(app, "quick"))
+        assert row[3] == "2/2" and "success" in str(row[2])
+
+        await pilot.press("3")
+        history = app.screen
+        runs = history.query_one("#runs-table", DataTable)
+        assert cells(runs, 0) == [str(second), str(first)]
+        runs.focus()
+        runs.move_cursor(row=1)
+        await pilot.pause()
+        assert history.run_id == first
+        await pilot.press("w")  # the recorded success was wrong
+        await pilot.pause()
+        labels = run_detail(app.reader, first)["labels"]
+        assert [(l["outcome"], l["attempt"]) for l in labels] == [("failure", None)]
+        assert app.reader.run(first)["outcome"] == "success"  # the original stays
+        assert str(runs.get_row_at(1)[3]) == "failure ✎ (was success)"
+        assert "label ✎ failure" in history.query_one("#run-summary", Static).render().plain
+
+        await pilot.press("a")  # annotate the cause
+        await wait_for(pilot, lambda: isinstance(app.screen, AnnotateScreen), what="the annotate dialog")
+        cause = app.screen.query_one("#annotate-cause", Input)
+        cause.value = ""
+        cause.focus()
+        await pilot.press(*"wire_not_secured", "enter")
+        await wait_for(pilot, lambda: app.screen is history, what="the dialog to close")
+        labels = run_detail(app.reader, first)["labels"]
+        assert [(l["outcome"], l["cause"]) for l in labels] == [("failure", None), (None, "wire_not_secured")]
+        assert str(runs.get_row_at(1)[4]) == "wire_not_secured"
+
+        # filters: outcome after labels, dates
+        history.query_one("#f-outcome", Select).value = "failure"
+        await pilot.pause()
+        assert cells(runs, 0) == [str(first)]
+        history.query_one("#f-outcome", Select).value = Select.NULL
+        tomorrow = (dt.datetime.now(dt.timezone.utc).date() + dt.timedelta(days=1)).isoformat()
+        history.query_one("#f-since", Input).value = tomorrow
+        await pilot.pause()
+        assert runs.row_count == 0
+        history.query_one("#f-since", Input).value = "2026-13-99"
+        await pilot.pause()
+        assert any("not a date" in n.message for n in app._notifications)
+        history.query_one("#f-since", Input).value = ""
+        await pilot.pause()
+        assert runs.row_count == 2
+
+        await pilot.press("4")
+        stats = app.screen
+        by_recipe = stats.query_one("#by-recipe", DataTable)
+        assert by_recipe.get_row_at(0)[:4] == ["quick", "1/2", "50%", "9%–91%"]
+        causes = stats.query_one("#by-cause", DataTable)
+        assert cells(causes, 2) == ["wire_not_secured"]
+        assert "operator-labelled" in stats.query_one("#stats-mode", Static).render().plain
+        bars = stats.query_one(DayBars)
+        assert [(k, n) for _, k, n in bars.days] == [(1, 2)]
+        await pilot.press("l")  # count the outcomes as recorded
+        assert by_recipe.get_row_at(0)[:3] == ["quick", "2/2", "100%"]
+        assert causes.row_count == 0 and [(k, n) for _, k, n in bars.days] == [(2, 2)]
+        assert "as recorded" in stats.query_one("#stats-mode", Static).render().plain
+        by_skill = stats.query_one("#by-skill", DataTable)
+        assert sorted(cells(by_skill, 1)) == ["capture", "wait"]

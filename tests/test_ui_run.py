@@ -1,0 +1,180 @@
+"""Pilot tests of the run path on the simulated cell: pick a recipe, start it, watch node statuses change,
+pause/resume, stop it (robot stopped), e-stop it (cell estopped until reset), then find the runs in history
+and stats. The recipes are tiny (tests/ui_support.py) and the cameras 64×48, so each test takes seconds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from textual.widgets import DataTable, Static
+
+from cell.store.queries import run_detail
+from cell.ui.app import create_app
+from cell.ui.widgets import CameraPreview, EventLog, LiveTree
+from ui_support import SimFactory, select_recipe, wait_for, write_recipes
+
+
+@pytest.fixture(autouse=True)
+def colour_terminal(monkeypatch):
+    monkeypatch.setenv("COLORTERM", "truecolor")  # rich (and so the preview) sees a true-colour terminal
+
+
+@pytest.fixture
+def factory():
+    return SimFactory()
+
+
+@pytest.fixture
+def app(tmp_path, factory):
+    return create_app(db=tmp_path / "cell.db", recipes_dir=write_recipes(tmp_path / "recipes"),
+                      cell_factory=factory, realtime=True)
+
+
+async def start_from_recipes_screen(pilot, app, name: str, trials: str = "1", realtime: bool = True) -> None:
+    if app.screen is not app.get_screen("recipes"):
+        await pilot.press("1")
+    table = app.screen.query_one("#recipe-table", DataTable)
+    table.focus()
+    table.move_cursor(row=select_recipe(app, name))
+    await pilot.pause()
+    assert app.screen.selected.name == name
+    app.screen.query_one("#trials").value = ""
+    await pilot.click("#trials")
+    await pilot.press(*trials)
+    box = app.screen.query_one("#realtime")
+    if box.value != realtime:
+        await pilot.click("#realtime")
+    await pilot.click("#start")
+
+
+def status_line(app) -> str:
+    return app.get_screen("run").query_one("#run-status", Static).render().plain
+
+
+@pytest.mark.asyncio
+async def test_start_watch_pause_stop_then_find_it_in_history_and_stats(app, factory):
+    async with app.run_test(size=(120, 40)) as pilot:
+        await start_from_recipes_screen(pilot, app, "tiny")
+        assert app.screen is app.get_screen("run")
+        tree = app.screen.query_one(LiveTree)
+        await wait_for(pilot, lambda: tree.status_of("tiny/creep") == "RUNNING", what="creep running")
+        first = dict(tree.statuses)
+        assert first["tiny/open gripper"] == "SUCCESS" and first["tiny/snap side"] == "SUCCESS"
+        assert first["tiny/hold"] == "INVALID" and first["tiny"] == "RUNNING"
+        lines = tree.render_text().plain.splitlines()
+        assert any(line.endswith("— moving to above_warehouse") and "▶ move_to \"creep\"" in line for line in lines)
+        assert any("✔ gripper \"open gripper\"" in line for line in lines)
+        assert "running: creep — moving to above_warehouse" in status_line(app)
+        assert "trial 1/1" in status_line(app)
+        log = app.screen.query_one(EventLog).entries
+        assert any("tiny/open gripper ▶ running" in e for e in log) and any("tiny/open gripper ✔ success" in e for e in log)
+        # the captured frame of the real rendered side camera is in the preview, as half blocks
+        preview = app.screen.query_one(CameraPreview)
+        assert preview.camera == "side" and preview.latest["side"].name.endswith("capture-side.png")
+        assert "▀" in preview.render().plain and preview.note == ""
+        attempts = app.screen.query_one("#run-attempts", DataTable)
+        assert attempts.row_count == 2 and "width_m=" in str(attempts.get_row_at(0)[4])
+
+        # pause: the cell clock stands still; resume: it goes on
+        await pilot.press("p")
+        await wait_for(pilot, lambda: app.lifecycle.state == "paused", what="paused")
+        await pilot.pause(0.2)
+        t_paused = app.live.t
+        await pilot.pause(0.3)
+        assert app.live.t == t_paused and "paused" in status_line(app)
+        await pilot.press("p")
+        await wait_for(pilot, lambda: app.live.t > t_paused + 0.1, what="clock running again")
+
+        await pilot.press("s")
+        await wait_for(pilot, lambda: app.live.finished, what="the batch to end")
+        [ended] = app.live.ended
+        assert ended["outcome"] == "stopped"
+        assert tree.status_of("tiny/creep") == "INTERRUPTED" and tree.status_of("tiny/hold") == "INVALID"
+        assert "robot stopped" in status_line(app) and app.lifecycle.state == "offline"
+        run = run_detail(app.reader, ended["run_id"])
+        assert run["run"]["outcome"] == "stopped"
+        # the robot was stopped by the halt, and the cell clock did not move after it
+        t_stop, pose_at_stop = factory.stops[0]
+        assert t_stop == pytest.approx(run["run"]["duration_s"], abs=1e-6)
+        assert [a["outcome"] for a in run["attempts"]] == ["success", "success", "interrupted"]
+
+        # a second recipe, not in real time, to success
+        await start_from_recipes_screen(pilot, app, "quick", realtime=False)
+        await wait_for(pilot, lambda: app.live.recipe.name == "quick" and app.live.finished, what="quick to end")
+        assert [e["outcome"] for e in app.live.ended] == ["success"]
+
+        await pilot.press("3")
+        history = app.screen
+        runs = history.query_one("#runs-table", DataTable)
+        assert runs.row_count == 2
+        outcomes = {runs.get_row_at(i)[1]: str(runs.get_row_at(i)[3]) for i in range(2)}
+        assert outcomes == {"tiny": "stopped", "quick": "success"}
+        runs.move_cursor(row=1)  # newest first: the stopped tiny run is second
+        await pilot.pause()
+        assert history.run_id == ended["run_id"]
+        assert "stop requested" in history.query_one("#run-summary", Static).render().plain
+        detail = history.query_one("#detail-attempts", DataTable)
+        assert [str(detail.get_row_at(i)[2]) for i in range(detail.row_count)] == ["success", "success", "interrupted"]
+        assert "capture-side.png" in history.query_one("#detail-artifacts", Static).render().plain
+
+        await pilot.press("4")
+        stats = app.screen
+        by_recipe = stats.query_one("#by-recipe", DataTable)
+        assert [(by_recipe.get_row_at(i)[0], by_recipe.get_row_at(i)[1]) for i in range(by_recipe.row_count)] == \
+            [("quick", "1/1")]  # a stopped run is not a result of its recipe…
+        by_skill = stats.query_one("#by-skill", DataTable)
+        skills = {(by_skill.get_row_at(i)[0], by_skill.get_row_at(i)[1]): by_skill.get_row_at(i)[2]
+                  for i in range(by_skill.row_count)}
+        assert skills[("tiny", "gripper")] == "1/1" and skills[("tiny", "capture")] == "1/1"  # …its attempts are
+
+
+@pytest.mark.asyncio
+async def test_estop_mid_motion_stops_the_robot_and_the_cell_stays_estopped_until_reset(app, factory):
+    async with app.run_test(size=(120, 40)) as pilot:
+        await start_from_recipes_screen(pilot, app, "tiny")
+        tree = app.screen.query_one(LiveTree)
+        await wait_for(pilot, lambda: tree.status_of("tiny/creep") == "RUNNING" and app.live.t > 0.3,
+                       what="the robot creeping")
+        await pilot.press("e")
+        await wait_for(pilot, lambda: app.live.finished, what="the batch to end")
+        [ended] = app.live.ended
+        assert ended["outcome"] == "estopped" and app.lifecycle.state == "estopped"
+        run = run_detail(app.reader, ended["run_id"])["run"]
+        assert run["outcome"] == "estopped"
+        t_stop, pose_at_stop = factory.stops[0]
+        assert t_stop == pytest.approx(run["duration_s"], abs=1e-6)  # stopped before any further step
+        home = factory.cells[0].config.named_pose("home")
+        assert np.linalg.norm(np.array(pose_at_stop[:3]) - home[:3]) > 0.002  # it was moving when stopped
+        line = status_line(app)
+        assert "estopped" in line and "robot stopped" in line and "press r to reset" in line
+        assert tree.status_of("tiny/creep") == "INTERRUPTED"
+
+        # nothing starts while e-stopped
+        token = app.live.token
+        await start_from_recipes_screen(pilot, app, "quick", realtime=False)
+        await pilot.pause()
+        assert app.live.token == token and app.screen is app.get_screen("recipes")
+        assert any("estopped" in n.message for n in app._notifications)
+
+        await pilot.press("2", "r")
+        await wait_for(pilot, lambda: app.lifecycle.state == "idle", what="reset to idle")
+        await start_from_recipes_screen(pilot, app, "quick", realtime=False)
+        await wait_for(pilot, lambda: app.live.token != token and app.live.finished, what="quick after reset")
+        assert [e["outcome"] for e in app.live.ended] == ["success"]
+
+
+@pytest.mark.asyncio
+async def test_a_bad_recipe_is_a_notification_not_a_traceback(app):
+    async with app.run_test(size=(120, 40)) as pilot:
+        screen = app.screen
+        assert screen.query_one("#recipe-table", DataTable).get_row_at(select_recipe(app, "broken"))[0].plain == "broken"
+        table = screen.query_one("#recipe-table", DataTable)
+        table.focus()
+        table.move_cursor(row=select_recipe(app, "broken"))
+        await pilot.pause()
+        assert "no_such_skill" in screen.query_one("#recipe-tree", Static).render().plain
+        await pilot.press("g")
+        await pilot.pause()
+        assert app.live is None
+        [note] = [n for n in app._notifications if "cannot start" in n.title]
+        assert note.severity == "error" and "no_such_skill" in note.message and "broken.yaml" in note.message
