@@ -124,6 +124,22 @@ def test_drop_closes_every_port_until_cleared(fake_ur):
     socket.create_connection((fake_ur.host, 30004), timeout=1).close()
 
 
+def test_cli_serves_a_fake_until_interrupted():
+    from cell.sim.fake_ur.control import _ports_free
+
+    host = next(f"127.0.0.{n}" for n in range(160, 180) if _ports_free(f"127.0.0.{n}"))
+    proc = subprocess.Popen([str(ROOT / ".venv" / "bin" / "cell"), "sim", "fake-ur", "--host", host],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        with socket.create_connection((host, 29999), timeout=3) as s:
+            assert b"Dashboard Server" in s.makefile("rb").readline()
+    finally:
+        proc.send_signal(2)  # Ctrl-C
+        code = proc.wait(10)
+    assert code == 0, proc.stderr.read()
+
+
 def test_cli_serves_a_fake_and_refuses_a_taken_address(fake_ur):
     # the address the module's fake holds: a second fake there must fail with one line, exit 2
     res = subprocess.run([str(ROOT / ".venv" / "bin" / "cell"), "sim", "fake-ur", "--host", fake_ur.host],

@@ -179,6 +179,15 @@ def test_protective_stop_during_a_move_fails_cleanly_and_recovers(robot, fake_ur
     assert pose_error(fake_ur.state()["tcp_pose"], target)[0] < 1e-6
 
 
+def test_a_move_that_ends_short_of_its_target_is_never_done(robot, fake_ur):
+    _long_move(robot)
+    fake_ur.fault("halt")  # progress says finished, no safety bit says why
+    with pytest.raises(DeviceError, match=r"stopped \d+\.\d mm short of its target"):
+        for _ in range(400):
+            robot.motion_done()
+            time.sleep(0.005)
+
+
 def test_emergency_stop_raises_emergency_stop(robot, fake_ur):
     _long_move(robot)
     fake_ur.fault("estop")

@@ -363,6 +363,7 @@ class URRobot(Robot):
             if running:
                 return False
             if op_id != self._op_before or time.monotonic() - self._t_cmd > 0.3:
+                self._confirm_arrival(st)
                 self._mode = None
                 return True
             return False
@@ -375,19 +376,45 @@ class URRobot(Robot):
             return False
         return True
 
+    def _distance_left(self, st: dict) -> float:
+        """How far the arm is from the current move's target: metres (moveL, rotation as an arc) or radians."""
+        kind, _, target = self._motion
+        if kind == "linear":
+            dp, dr = pose_error(st["pose"], target)
+            return max(dp, dr * ROT_RADIUS)
+        return float(np.max(np.abs(target - np.asarray(st["q"]))))
+
+    def _confirm_arrival(self, st: dict) -> None:
+        """A move that ended short of its target without a stop request is a fault, never "done".
+
+        The progress flag comes over the control connection, the safety bits over the receive connection:
+        when the controller halts a move, the first may arrive a package before the second. Wait briefly for
+        the reason to show; if none does, report the stop anyway."""
+        if self._motion is None:
+            return
+        tol = 1e-3 if self._motion[0] == "linear" else 5e-3
+        t_end = time.monotonic() + max(0.1, self.cfg.stale_after_s)
+        while self._distance_left(st) > tol:
+            self._check_faults(st)  # raises with the controller's reason (protective stop, …)
+            if time.monotonic() > t_end:
+                self._mode = None
+                raise DeviceError(self.name, f"the move stopped {self._distance_left(st) * 1000:.1f} "
+                                  f"{'mm' if self._motion[0] == 'linear' else 'mrad'} short of its target without a "
+                                  "stop request or a reported fault; check the pendant's log")
+            time.sleep(0.005)
+            st = self._state(fresh=True)
+
     def progress(self) -> float:
         if self.motion_done() or self._motion is None:
             return 1.0
         st = self._state()
         kind, start, target = self._motion
         if kind == "linear":
-            def dist(a, b):
-                dp, dr = pose_error(a, b)
-                return max(dp, dr * ROT_RADIUS)
-            total, left = dist(start, target), dist(st["pose"], target)
+            dp, dr = pose_error(start, target)
+            total = max(dp, dr * ROT_RADIUS)
         else:
             total = float(np.max(np.abs(target - start)))
-            left = float(np.max(np.abs(target - np.asarray(st["q"]))))
+        left = self._distance_left(st)
         return 1.0 if total <= 0 else float(np.clip(1.0 - left / total, 0.0, 1.0))
 
     def tcp_pose(self) -> np.ndarray:

@@ -9,6 +9,7 @@ between the fingers, push on the wrist, read the true state. Faults:
 
 - ``protective_stop`` / ``estop``: the arm halts, the safety bits and modes say so, the program stops.
 - ``stop_script``: the control script stops (runtime state STOPPED), as a Stop on the pendant does.
+- ``halt``: the arm stops mid-move and reports the move finished, with no fault bits (a lost move).
 - ``drop``: every connection is closed and nothing listens until ``clear``.
 - ``silent``: connections are accepted and held, nothing is sent (streams stop too).
 - ``slow``: every reply and data package waits ``seconds`` first.
@@ -457,6 +458,10 @@ class FakeUR:
                 arm.trigger_estop()
             elif name == "stop_script":
                 arm.stop_program()
+            elif name == "halt":  # the arm stops, and nothing says why (a controller that lost a move)
+                with arm.lock:
+                    arm.update(force=True)
+                    arm.halt()
             elif name == "silent":
                 self.silent = True
             elif name == "slow":
