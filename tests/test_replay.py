@@ -106,8 +106,11 @@ def test_video_replays_through_the_host_only_depthai_pipeline(recording):
     assert cam.mode == "depthai" and "ReplayVideo" in cam.status()
     seen = set()
     t_end = time.monotonic() + 10
+    stamps = []
     while len(seen) < 4 and time.monotonic() < t_end:
         f = cam.grab()
+        stamps.append(f.stamp)
+        assert 0.0 <= f.stamp <= time.monotonic() - cam._t0  # the frame's own stamp, on the host clock
         assert f.rgb.shape == (240, 320, 3)
         assert np.allclose(f.K, K)
         # which frame: the white square's x position (robust to the codec's colour error)
@@ -115,6 +118,7 @@ def test_video_replays_through_the_host_only_depthai_pipeline(recording):
         seen.add(int(round((cols[0] - 20) / 25)))
         time.sleep(0.02)
     assert len(seen) >= 4 and seen <= set(range(6))
+    assert stamps == sorted(stamps)
     cam.disconnect()
     assert not cam.is_connected
 

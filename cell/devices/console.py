@@ -37,7 +37,7 @@ def ask_stdin(question: str, timeout_s: float | None = None, stream=None, out=No
     """Ask on the terminal; True only for an answer starting with 'y'. No terminal or no answer in time → False."""
     stream = stream or sys.stdin
     out = out or sys.stderr
-    if stream is None or stream.closed or not (stream.isatty() or getattr(stream, "_allow_non_tty", False)):
+    if stream is None or stream.closed or not stream.isatty():
         print(f"operator: {question} — no terminal to ask on; answering no", file=out)
         return False
     print(f"{question} [y/N]: ", end="", file=out, flush=True)

@@ -133,7 +133,6 @@ class QueueCamera(Camera):
         self._pipeline = None
         self._queue = None
         self._t0 = time.monotonic()
-        self._last_seq: int | None = None
 
     def T_base_cam(self) -> np.ndarray:
         if self._T_fixed is not None:
@@ -175,10 +174,18 @@ class QueueCamera(Camera):
         return Frame(rgb=np.ascontiguousarray(bgr[..., ::-1]), depth=depth, K=self.intrinsics.at(w, h),
                      dist=self.intrinsics.dist.copy(), T_base_cam=self.T_base_cam(), stamp=stamp, name=self.name)
 
+    def _stamp(self, msg) -> float:
+        """Capture time of an ImgFrame in seconds since the camera was opened.
+
+        depthai stamps frames with the host's steady clock (CLOCK_MONOTONIC, as `time.monotonic`), synced to
+        the device's exposure time; a stamp from another clock base falls back to the time of reception."""
+        ts = msg.getTimestamp().total_seconds() - self._t0
+        now = time.monotonic() - self._t0
+        return ts if -1.0 <= ts <= now + 1e-3 else now
+
     def grab(self) -> Frame:
         msg = self._next_message()
-        self._last_seq = int(msg.getSequenceNum())
-        return self._frame(msg.getCvFrame(), None, time.monotonic() - self._t0)
+        return self._frame(msg.getCvFrame(), None, self._stamp(msg))
 
 
 class OakOptions(CameraOptions):

@@ -129,7 +129,7 @@ class ReplayCamera(QueueCamera):
         stamp = time.monotonic() - self._t0
         if self.mode == "depthai":
             msg = self._next_message()
-            return self._frame(msg.getCvFrame(), self._depth(i), stamp)
+            return self._frame(msg.getCvFrame(), self._depth(i), self._stamp(msg))
         if i >= len(self.images) and not self.opts.loop:
             raise DeviceError(self.name, f"replay of {self.source} ended after {len(self.images)} frames (loop: false)")
         path = self.images[i % len(self.images)]
