@@ -98,15 +98,19 @@ def test_unreachable_and_outside_workspace_refused_before_anything_moves(robot, 
 
 
 def test_speed_l_then_stop_decelerates(robot, fake_ur):
-    x0 = robot.tcp_pose()[0]
+    p0 = robot.tcp_pose()
+    x0 = p0[0]
+    t0 = time.monotonic()
     robot.speed_l([0.05, 0.0, 0.0, 0.0, 0.0, 0.0], accel=0.5)
     time.sleep(0.3)
     assert not robot.motion_done()
     robot.stop_l(decel=0.5)
+    cruise = time.monotonic() - t0
     wait_done(robot, 2.0)
     travelled = fake_ur.state()["tcp_pose"][0] - x0
-    # ramp 0.1 s + ~0.2 s at 0.05 m/s + braking 0.05²/(2·0.5) = 2.5 mm → about 1.2–1.8 cm
-    assert 0.008 < travelled < 0.025
+    # 0.1 s ramp to 0.05 m/s (2.5 mm), cruise, then braking 0.05²/(2·0.5) = 2.5 mm
+    assert 0.05 * (cruise - 0.1) < travelled < 0.05 * cruise + 0.003
+    assert fake_ur.state()["tcp_pose"][1:3] == pytest.approx(p0[1:3], abs=1e-6)  # along x only
     assert not fake_ur.state()["moving"]
 
 
