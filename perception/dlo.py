@@ -493,10 +493,15 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         pts = _resample(pts, 1.0)
         xy = np.clip(np.round(pts).astype(int), 0, [w - 1, h - 1])
         r = float(np.median(dt[xy[:, 1], xy[:, 0]]))
+        # The skeleton's last ~radius bends toward a corner of a square-cut end: cut it off, then re-grow the
+        # end straight along the direction of the part before it, up to where the mask ends.
+        trim = int(min(r, 0.15 * len(pts)))
+        if trim > 0 and len(pts) > 2 * trim + 4:
+            pts = pts[trim:len(pts) - trim]
         for at_start in (True, False):
-            d = _end_direction(pts, at_start, skip=0.0, window=max(6.0, 3 * r))
+            d = _end_direction(pts, at_start, skip=0.0, window=max(8.0, 4 * r))
             end = pts[0] if at_start else pts[-1]
-            tip = _extend_to_mask_edge(end, d, m, max_len=3 * r + 2)
+            tip = _extend_to_mask_edge(end, d, m, max_len=4 * r + 3)
             if np.linalg.norm(tip - end) > 0.25:
                 ext = np.stack([end + d * t for t in np.arange(0.0, np.linalg.norm(tip - end), 1.0)[1:]] + [tip])
                 pts = np.concatenate([ext[::-1], pts]) if at_start else np.concatenate([pts, ext])

@@ -30,21 +30,27 @@ from perception.types import CableInstance, GripperCorrection, SideCorrection, T
 def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(tip point px, unit direction px pointing out of the cable) at one end of an instance.
 
-    The direction is the chord over the last `tangent_window_px` px of the spline (default max(8, 3·radius)):
-    less noisy than the analytic derivative at the clamped end.
+    The direction is the slope at the tip of a quadratic fitted (least squares, in arc length) to the spline's
+    last `tangent_window_px` px (default max(12, 6·radius)): less noisy than the spline's own end derivative,
+    and it follows the curvature.
     """
-    win = tangent_window_px if tangent_window_px is not None else max(8.0, 3.0 * instance.radius_px)
+    win = tangent_window_px if tangent_window_px is not None else max(12.0, 6.0 * instance.radius_px)
     L = max(instance.length_px, 1e-6)
-    f = min(0.5, win / L)
-    u_tip, u_in = (0.0, f) if at_start else (1.0, 1.0 - f)
-    p = instance.sample(np.array([u_tip, u_in]))
-    d = p[0] - p[1]
-    n = np.linalg.norm(d)
-    if n < 1e-9:
-        t = instance.tangent(u_tip)
-        d = -t if at_start else t
-        n = np.linalg.norm(d)
-    return p[0], d / max(n, 1e-12)
+    f = min(0.6, win / L)
+    n = max(5, int(win / 1.5))
+    u = np.linspace(0.0, f, n) if at_start else np.linspace(1.0, 1.0 - f, n)
+    p = instance.sample(u)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    if s[-1] < 1e-6:
+        return p[0], np.array([1.0, 0.0])
+    deg = 2 if n >= 6 and s[-1] > 4.0 else 1
+    A = np.vander(s, deg + 1)  # columns s^deg … 1
+    coef, *_ = np.linalg.lstsq(A, p, rcond=None)
+    d = -coef[-2]  # d/ds at s = 0 points into the cable; out of it is the opposite
+    nd = np.linalg.norm(d)
+    if nd < 1e-9:
+        d, nd = p[0] - p[-1], np.linalg.norm(p[0] - p[-1]) + 1e-12
+    return p[0], d / nd
 
 
 def select_tip(instances: list[CableInstance], toward: tuple[float, float] = (0.0, -1.0),
@@ -171,3 +177,15 @@ def gripper_goal_for_tip(T_base_goal: np.ndarray, dx: float, dy: float, dz: floa
     out = T.copy()
     out[:3, 3] = T[:3, 3] - T[:3, :3] @ np.array([dx, dy, dz])
     return out
+
+
+def grasped_instance(instances: list[CableInstance], grasp_px: np.ndarray, max_dist_px: float = 40.0) -> int | None:
+    """Index of the instance with an endpoint nearest `grasp_px` (where the wire leaves the fingers in the image,
+    fixed for a camera on the gripper), or None when no endpoint is within `max_dist_px`."""
+    g = np.asarray(grasp_px, float)
+    best = None
+    for i, inst in enumerate(instances):
+        d = float(np.linalg.norm(inst.endpoints - g, axis=1).min())
+        if d <= max_dist_px and (best is None or d < best[0]):
+            best = (d, i)
+    return None if best is None else best[1]

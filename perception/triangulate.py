@@ -168,7 +168,7 @@ def _epipolar_params(o0: np.ndarray, d0: np.ndarray, ok: np.ndarray, dk: np.ndar
     return np.clip(out, 0.0, 1.0)
 
 
-def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, refine_iterations: int = 2,
+def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, refine_iterations: int = 4,
                       max_residual_m: float = 0.005) -> Shape3D:
     """3D B-spline of one cable seen in ≥ 2 views (eqs. 2–4), base frame, metres.
 

@@ -1,0 +1,414 @@
+"""Benchmarks of DLO perception: accuracy on real photos and on renders with ground truth, and speed.
+
+    .venv/bin/python bench/bench_perception.py                 # everything
+    .venv/bin/python bench/bench_perception.py --part real     # real dev photos only (also: sim, shape3d, tip, speed)
+
+Parts:
+- real: ../shared/data/cables_real_dev (60 real photos with per-cable masks and centrelines): mask IoU, instance
+  count accuracy, instance F1, mean centreline error (perception.metrics defines them), for the learned and the
+  classical segmenter, and for the ground-truth mask (the instance stage alone).
+- sim: frames of the MuJoCo cell (held-out seeds) with ground-truth masks and centrelines: the same figures.
+- shape3d: a cable (random smooth 3D curve, 2 mm thick) rendered by an exact pinhole model into 3–5 gripper-camera
+  views at 0.25–0.35 m; RGB → segmentation → instance → `triangulate_cable`; RMS 3D error vs the true curve.
+- tip: a grasped cable's stick-out rendered in the gripper camera (fixed depth) and the side camera (unknown
+  scale): `select_tip` + both corrections of seed 001 §V; tip position error and direction error.
+- speed: per 640×480 photo, the instance + spline stage and the full pipeline with the learned segmenter.
+Simulator/render ground truth is used here only, never by perception itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from rich.console import Console
+from rich.progress import track
+from rich.table import Table
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from models.synth import _background, _clutter, _degrade  # noqa: E402  (procedural backgrounds for renders)
+from perception.dlo import extract_instances, perceive_dlo  # noqa: E402
+from perception.metrics import mask_iou, score_instances  # noqa: E402
+from perception.segment import LearnedSegmenter  # noqa: E402
+from perception.tip import gripper_camera_correction, grasped_instance, select_tip, side_camera_correction  # noqa: E402
+from perception.triangulate import View, project_points, triangulate_cable  # noqa: E402
+
+DEV = ROOT.parent / "shared" / "data" / "cables_real_dev"
+console = Console()
+
+
+# --- accuracy against 2D ground truth ---------------------------------------------------------------
+
+class Tally:
+    """Pools the 2D figures over a set of images."""
+
+    def __init__(self):
+        self.inter = self.union = 0
+        self.ious, self.count_ok, self.tp, self.n_pred, self.n_gt = [], [], 0, 0, 0
+        self.errors: list[float] = []
+        self.failures = 0
+
+    def add(self, mask, gt_mask, pred_lines, gt_lines):
+        if mask is not None:
+            i, u = mask_iou(mask, gt_mask)
+            self.inter += i
+            self.union += u
+            self.ious.append(i / u if u else 1.0)
+        s = score_instances(pred_lines, gt_lines)
+        self.count_ok.append(len(pred_lines) == len(gt_lines))
+        self.tp += s.tp
+        self.n_pred += s.n_pred
+        self.n_gt += s.n_gt
+        self.errors += s.centreline_errors
+
+    def row(self, name):
+        iou = f"{self.inter / self.union:.3f}" if self.union else "—"
+        miou = f"{np.mean(self.ious):.3f}" if self.ious else "—"
+        f1 = 2 * self.tp / (self.n_pred + self.n_gt) if self.n_pred + self.n_gt else 1.0
+        err = f"{np.mean(self.errors):.2f}" if self.errors else "—"
+        return [name, iou, miou, f"{np.mean(self.count_ok):.3f}", f"{f1:.3f}", err, str(self.failures)]
+
+
+def _table(title):
+    t = Table(title=title)
+    for c in ("segmenter", "IoU (pooled)", "IoU (mean)", "count acc", "instance F1", "centreline err px", "failures"):
+        t.add_column(c)
+    return t
+
+
+def load_dev(limit=None):
+    items = []
+    for jpg in sorted(glob.glob(str(DEV / "*.jpg")))[:limit]:
+        stem = jpg[:-4]
+        rgb = cv2.cvtColor(cv2.imread(jpg), cv2.COLOR_BGR2RGB)
+        gt_mask = cv2.imread(stem + "_mask_all.png", cv2.IMREAD_GRAYSCALE)
+        lines = []
+        for row in Path(stem + ".txt").read_text().split("\n"):
+            v = row.split()
+            if not v:
+                continue
+            n = int(v[0])
+            lines.append(np.array(v[1:1 + 2 * n], float).reshape(n, 2))
+        # The README's known flaw: one image has one mask more than centreline rows; the rows are the truth.
+        items.append((Path(jpg).name, rgb, gt_mask, lines))
+    return items
+
+
+def bench_real(segmenters, limit=None):
+    items = load_dev(limit)
+    table = _table(f"real photos: {DEV.name} ({len(items)} images, 640×480)")
+    oracle = Tally()
+    for name, _, gt_mask, lines in items:
+        r = extract_instances(gt_mask)
+        oracle.failures += not r.ok
+        oracle.add(None, gt_mask, [i.points for i in r.instances], lines)
+    for seg_name, seg in segmenters.items():
+        t = Tally()
+        for name, rgb, gt_mask, lines in track(items, description=f"real/{seg_name}", console=console):
+            r = perceive_dlo(rgb, segmenter=seg, method="learned" if seg is not None else "classical")
+            t.failures += not r.ok
+            t.add(r.mask, gt_mask, [i.points for i in r.instances], lines)
+        table.add_row(*t.row(seg_name))
+    table.add_row(*oracle.row("ground-truth mask"))
+    console.print(table)
+
+
+def bench_sim(segmenters, n_cells=8):
+    from cell.config import load_cell_config
+    from cell.devices.sim import open_sim_cell
+
+    cfg = load_cell_config(str(ROOT / "recipes" / "cells" / "sim.yaml"))
+    frames = []
+    rng = np.random.default_rng(2024)
+    for k in track(range(n_cells), description="sim frames", console=console):
+        cell = open_sim_cell(cfg, seed=7_000_000 + k)  # seeds disjoint from training (seed·100003 + k)
+        try:
+            for cam in cell.cameras:
+                if cam == "gripper":
+                    pose = np.array(cell.pose("above_warehouse"), float)
+                    pose[:3] += rng.uniform([-0.06, -0.04, -0.04], [0.06, 0.04, 0.08])
+                    cell.robot.move_l(pose, 0.5, 2.0)
+                    for _ in range(300):
+                        if cell.robot.motion_done():
+                            break
+                        cell.clock.advance(0.02)
+                f = cell.cameras[cam].grab()
+                masks = cell.truth.masks(cam)
+                gt = np.zeros(f.rgb.shape[:2], np.uint8)
+                lines = []
+                for key, m in masks.items():
+                    if key.startswith("cable") and m.sum() >= 50:
+                        gt |= (m > 0).astype(np.uint8) * 255
+                        px = project_points(cell.truth.centreline(key), f.K, f.T_base_cam)
+                        ok = (px[:, 0] >= 0) & (px[:, 0] < f.width) & (px[:, 1] >= 0) & (px[:, 1] < f.height)
+                        px = px[ok]
+                        if len(px) >= 2:
+                            lines.append(px)
+                frames.append((cam, f.rgb, gt, lines))
+        finally:
+            for close in cell.closers:
+                close()
+    table = _table(f"sim renders: {len(frames)} frames from {n_cells} randomised cells (640×480)")
+    for seg_name, seg in segmenters.items():
+        t = Tally()
+        for cam, rgb, gt, lines in frames:
+            r = perceive_dlo(rgb, segmenter=seg, method="learned" if seg is not None else "classical")
+            t.failures += not r.ok
+            t.add(r.mask, gt, [i.points for i in r.instances], lines)
+        table.add_row(*t.row(seg_name))
+    console.print(table)
+
+
+# --- 3D shape from exact pinhole renders ------------------------------------------------------------
+
+K640 = np.array([[580.0, 0, 319.5], [0, 580.0, 239.5], [0, 0, 1]])
+
+
+def _look_down(x, y, z, yaw=0.0, tilt=(0.0, 0.0)):
+    """T_base_cam of a camera at (x, y, z) looking down −z_base (OpenCV axes), yawed, slightly tilted."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[1, 0, 0], [0, -1, 0], [0, 0, -1]]) @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    ax, ay = tilt
+    Rx = np.array([[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]])
+    Ry = np.array([[np.cos(ay), 0, np.sin(ay)], [0, 1, 0], [-np.sin(ay), 0, np.cos(ay)]])
+    T = np.eye(4)
+    T[:3, :3] = R @ Rx @ Ry
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+def random_cable_3d(rng, length=None, n=400):
+    """A smooth cable lying near a table at z ≈ 0: a planar random-curvature walk + a gentle lift (m)."""
+    length = length or rng.uniform(0.16, 0.26)
+    s = np.linspace(0, length, n)
+    k = np.convolve(rng.normal(0, 12, n), np.ones(60) / 60, mode="same") + rng.normal(0, 4)
+    heading = rng.uniform(0, 2 * np.pi) + np.cumsum(k) * (s[1] - s[0])
+    xy = np.cumsum(np.stack([np.cos(heading), np.sin(heading)], 1), axis=0) * (s[1] - s[0])
+    xy -= xy.mean(axis=0)
+    z = 0.001 + rng.uniform(0, 0.02) * np.sin(np.pi * s / length) ** 2
+    return np.concatenate([xy, z[:, None]], axis=1)
+
+
+def tube_polygon(px, width_px):
+    """Outline (int32, ×16 sub-pixel) of a flat-ended band of `width_px` around a polyline — a cut wire's shape."""
+    d = np.gradient(px, axis=0)
+    n = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+    outline = np.concatenate([px + n * width_px / 2, (px - n * width_px / 2)[::-1]])
+    return np.round(outline * 16).astype(np.int32).reshape(-1, 1, 2)
+
+
+def render_view(curve, T_base_cam, K, rng, diameter=0.002, size=(480, 640)):
+    """RGB (procedural background) of a tube of `diameter` m along `curve`, drawn with its projected width."""
+    h, w = size
+    bg = _background(rng, h, w)
+    _clutter(rng, bg)
+    px = project_points(curve, K, T_base_cam)
+    T_cam_base = np.linalg.inv(T_base_cam)
+    depth = (curve @ T_cam_base[:3, :3].T + T_cam_base[:3, 3])[:, 2]
+    width_px = float(np.median(K[0, 0] * diameter / depth))
+    colour = rng.uniform(30, 230, 3)
+    alpha = np.zeros((h, w), np.float32)
+    cv2.fillPoly(alpha, [tube_polygon(px, width_px)], 1.0, cv2.LINE_AA, 4)
+    img = bg * (1 - alpha[..., None]) + colour * alpha[..., None]
+    rgb = _degrade(np.random.default_rng(rng.integers(1 << 30)), img)
+    return rgb, px
+
+
+def bench_shape3d(segmenter, trials=20, seed=5):
+    rng = np.random.default_rng(seed)
+    rows = []
+    for n_views in (3, 5):
+        errs, fails, ends = [], 0, []
+        for _ in track(range(trials), description=f"shape3d/{n_views} views", console=console):
+            curve = random_cable_3d(rng)
+            height = rng.uniform(0.25, 0.35)
+            views = []
+            for v in range(n_views):
+                off = rng.uniform(-0.03, 0.03, 2) if v else np.zeros(2)
+                T = _look_down(off[0], off[1], height + rng.uniform(-0.02, 0.02), yaw=rng.uniform(-0.2, 0.2),
+                               tilt=tuple(rng.uniform(-0.08, 0.08, 2)))
+                rgb, _ = render_view(curve, T, K640, rng)
+                r = perceive_dlo(rgb, segmenter=segmenter, method="learned" if segmenter else "classical")
+                if not r.ok or not r.instances:
+                    continue
+                views.append(View(r.instances[0], K640, T))
+            shape = triangulate_cable(views) if len(views) >= 2 else None
+            if shape is None or not shape.ok:
+                fails += 1
+                continue
+            est = shape.evaluate(400)
+            d = np.linalg.norm(est[:, None] - curve[None], axis=2).min(axis=1)
+            errs.append(float(np.sqrt((d**2).mean())))
+            e = [np.linalg.norm(est[[0, -1]] - curve[[0, -1]], axis=1).max(),
+                 np.linalg.norm(est[[0, -1]] - curve[[-1, 0]], axis=1).max()]
+            ends.append(min(e))
+        rows.append((n_views, errs, fails, ends))
+    t = Table(title=f"3D shape from gripper-camera views at 0.25–0.35 m ({trials} random cables each)")
+    for c in ("views", "RMS error mm (mean)", "RMS error mm (median)", "endpoint error mm (median)", "failures"):
+        t.add_column(c)
+    for n_views, errs, fails, ends in rows:
+        t.add_row(str(n_views), f"{np.mean(errs) * 1e3:.2f}" if errs else "—",
+                  f"{np.median(errs) * 1e3:.2f}" if errs else "—", f"{np.median(ends) * 1e3:.2f}" if ends else "—",
+                  f"{fails}/{trials}")
+    console.print(t)
+
+
+# --- tip corrections (seed 001 §V) -----------------------------------------------------------------
+
+def bench_tip(segmenter, trials=30, seed=9):
+    """A grasped wire's stick-out (30–45 mm, slightly bent, drooping) seen by both cameras; seed 001 §V.
+
+    Gripper frame g as in the paper's eq. (6): the wire leaves the fingers along +x_g, so the gripper camera
+    corrects the yaw α about z_g and the side camera the pitch β about y_g. The gripper camera sits 0.12 m
+    behind the wire plane along z_g (axes aligned with g: image right = +x_g). The side camera looks along
+    +y_g (image right = +x_g, image down = −z_g) with a scale the method does not know (it uses the grasped
+    length instead).
+    """
+    rng = np.random.default_rng(seed)
+    depth = 0.12
+    T_grip_cam = np.eye(4)
+    T_grip_cam[:3, 3] = [0.0, 0.0, -depth]
+    err = {k: [] for k in ("pos", "xy", "xy_fixed", "z", "dir")}
+    fails = 0
+    method = "learned" if segmenter else "classical"
+    for _ in track(range(trials), description="tip", console=console):
+        length = rng.uniform(0.03, 0.045)
+        yaw = rng.uniform(-0.25, 0.25)  # heading of the wire in the x–y plane
+        droop = rng.uniform(-0.12, 0.12)  # pitch at the tip
+        start = np.array([0.004, rng.uniform(-0.003, 0.003), rng.uniform(-0.001, 0.001)])
+        s = np.linspace(0, length, 300)
+        heading = yaw + rng.uniform(-3, 3) * s  # slight in-plane curvature (1/m)
+        pitch = droop * s / length  # droop grows toward the tip
+        step = np.stack([np.cos(heading) * np.cos(pitch), np.sin(heading) * np.cos(pitch), -np.sin(pitch)], 1)
+        curve_g = start + np.cumsum(step, 0) * (s[1] - s[0])
+        tip_true = curve_g[-1]
+        d_true = (curve_g[-1] - curve_g[-8]) / np.linalg.norm(curve_g[-1] - curve_g[-8])
+
+        # Gripper camera: pinhole render of the part outside the fingers (the first 4 mm are hidden).
+        visible = curve_g[s > 0.004]
+        rgb, _ = render_view(visible, T_grip_cam, K640, rng, diameter=0.002)
+        r = perceive_dlo(rgb, segmenter=segmenter, method=method)
+        # The grasped wire is the instance that starts at the fingers (a fixed pixel for the gripper camera).
+        fingers_px = project_points(start[None] + [0.004, 0, 0], K640, T_grip_cam)[0]
+        k = grasped_instance(r.instances, fingers_px) if r.ok else None
+        tip = select_tip(r.instances, toward=(1.0, 0.0), instance_index=k) if k is not None else None
+        # Side camera: a scaled orthographic view of the x–z plane, 3–5 px per mm.
+        spx = rng.uniform(3.0, 5.0) * 1000
+        side_px = np.array([100.0, 240.0]) + np.stack([curve_g[:, 0], -curve_g[:, 2]], 1) * spx
+        side = _background(rng, 480, 640)
+        cv2.fillPoly(side, [tube_polygon(side_px, 0.002 * spx)], tuple(float(v) for v in rng.uniform(30, 230, 3)),
+                     cv2.LINE_AA, 4)
+        side_rgb = _degrade(np.random.default_rng(rng.integers(1 << 30)), side)
+        rs = perceive_dlo(side_rgb, segmenter=segmenter, method=method)
+        ks = grasped_instance(rs.instances, side_px[0], max_dist_px=60.0) if rs.ok else None
+        stip = select_tip(rs.instances, toward=(1.0, 0.0), instance_index=ks) if ks is not None else None
+        if not (tip and tip.ok and stip and stip.ok):
+            fails += 1
+            continue
+        inst = rs.instances[stip.instance_index]
+        at_start = np.linalg.norm(inst.points[0] - stip.point_px) < np.linalg.norm(inst.points[-1] - stip.point_px)
+        grasp_px = inst.points[-1] if at_start else inst.points[0]
+        grasped_length = float(np.linalg.norm(np.diff(curve_g, axis=0), axis=1).sum())  # from the 3D model
+        sc = side_camera_correction(stip, grasp_px, grasped_length, image_path_px=inst.length_px,
+                                    wanted_dir_g=(1.0, 0.0, 0.0))
+        if not sc.ok:
+            fails += 1
+            continue
+        # z of the tip = z of the grasp point (known from the grasp) + the side camera's dz; that z also
+        # replaces the gripper camera's fixed-depth assumption (the paper's version is reported alongside).
+        z_tip = start[2] + sc.dz
+        g = gripper_camera_correction(tip, K640, T_grip_cam, depth + z_tip, wanted_dir_g=(1.0, 0.0, 0.0))
+        g_fixed = gripper_camera_correction(tip, K640, T_grip_cam, depth, wanted_dir_g=(1.0, 0.0, 0.0))
+        est = np.array([g.dx, g.dy, z_tip])
+        err["pos"].append(float(np.linalg.norm(est - tip_true)))
+        err["xy"].append(float(np.linalg.norm(est[:2] - tip_true[:2])))
+        err["xy_fixed"].append(float(np.hypot(g_fixed.dx - tip_true[0], g_fixed.dy - tip_true[1])))
+        err["z"].append(float(abs(z_tip - tip_true[2])))
+        # Observed tip direction from the two correction angles: R_z(α) and R_y(β) each turn it onto +x_g, so
+        # its x–y slope is −tan α and its x–z slope is tan β.
+        d_est = np.array([1.0, -np.tan(g.alpha), np.tan(sc.beta)])
+        d_est /= np.linalg.norm(d_est)
+        err["dir"].append(float(np.degrees(np.arccos(np.clip(d_est @ d_true, -1, 1)))))
+        if os.environ.get("BENCH_DEBUG"):
+            print("yaw true/est", np.degrees(np.arctan2(d_true[1], d_true[0])), np.degrees(-g.alpha),
+                  "pitch true/est", np.degrees(np.arctan2(d_true[2], d_true[0])), np.degrees(sc.beta))
+    t = Table(title=f"tip after the gripper- and side-camera corrections ({trials} grasps, {method} segmenter)")
+    for c in ("error", "mean", "95th pct"):
+        t.add_column(c)
+    rows = (("tip position (x, y, z) mm", "pos", 1e3), ("x–y, depth from the side camera, mm", "xy", 1e3),
+            ("x–y, fixed depth (as in the paper), mm", "xy_fixed", 1e3), ("z (side camera) mm", "z", 1e3),
+            ("tip direction °", "dir", 1.0))
+    if err["pos"]:
+        for label, key, unit in rows:
+            t.add_row(label, f"{np.mean(err[key]) * unit:.2f}", f"{np.percentile(err[key], 95) * unit:.2f}")
+    console.print(t)
+    console.print(f"tip failures (no tip found in a view): {fails}/{trials}")
+
+
+# --- speed -----------------------------------------------------------------------------------------
+
+def bench_speed(segmenter, limit=30):
+    items = load_dev(limit)
+    seg_ms, inst_ms, total_ms, inst_gt_ms = [], [], [], []
+    for _ in range(2):  # warm-up
+        perceive_dlo(items[0][1], segmenter=segmenter)
+    for name, rgb, gt_mask, _ in items:
+        r = perceive_dlo(rgb, segmenter=segmenter)
+        seg_ms.append(r.elapsed_ms["segment"])
+        inst_ms.append(r.elapsed_ms["instances"])
+        total_ms.append(r.elapsed_ms["total"])
+        t0 = time.perf_counter()
+        extract_instances(gt_mask)
+        inst_gt_ms.append((time.perf_counter() - t0) * 1e3)
+    load = os.getloadavg()[0]
+    t = Table(title=f"speed per 640×480 photo ({len(items)} photos, {os.cpu_count()} CPU cores, "
+                    f"load average {load:.1f} during the run)")
+    for c in ("stage", "median ms", "mean ms", "95th pct ms"):
+        t.add_column(c)
+    for label, v in (("instances + splines (learned mask)", inst_ms), ("instances + splines (ground-truth mask)",
+                                                                        inst_gt_ms),
+                     ("learned segmenter", seg_ms), ("full pipeline (learned)", total_ms)):
+        t.add_row(label, f"{np.median(v):.1f}", f"{np.mean(v):.1f}", f"{np.percentile(v, 95):.1f}")
+    console.print(t)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--part", choices=["all", "real", "sim", "shape3d", "tip", "speed"], default="all")
+    ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
+    ap.add_argument("--limit", type=int, default=None, help="only the first N real photos")
+    ap.add_argument("--trials", type=int, default=20)
+    args = ap.parse_args()
+    import torch
+
+    torch.set_num_threads(2)
+    from models.weights import load_segmenter
+
+    model, meta = load_segmenter(args.weights)
+    learned = LearnedSegmenter(model)
+    console.print(f"segmenter weights: epoch {meta.get('epoch')}, val IoU {meta.get('val_iou')}, "
+                  f"command: {meta.get('command')}")
+    segs = {"learned": learned, "classical": None}
+    if args.part in ("all", "real"):
+        bench_real(segs, args.limit)
+    if args.part in ("all", "sim"):
+        bench_sim(segs)
+    if args.part in ("all", "shape3d"):
+        bench_shape3d(learned, trials=args.trials)
+    if args.part in ("all", "tip"):
+        bench_tip(learned, trials=args.trials)
+    if args.part in ("all", "speed"):
+        bench_speed(learned)
+
+
+if __name__ == "__main__":
+    main()

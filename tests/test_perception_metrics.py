@@ -1,0 +1,44 @@
+"""perception.metrics: matching and errors on hand-made centrelines with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from perception.metrics import mask_iou, point_to_polyline, score_instances
+
+
+def _line(x0, y0, x1, y1, n=50):
+    t = np.linspace(0, 1, n)[:, None]
+    return np.array([x0, y0]) * (1 - t) + np.array([x1, y1]) * t
+
+
+def test_point_to_polyline_distance_and_beyond_the_ends():
+    line = _line(0, 0, 10, 0)
+    d, beyond = point_to_polyline(np.array([[5.0, 2.0], [-3.0, 0.0], [12.0, 1.0]]), line)
+    assert d == pytest.approx([2.0, 3.0, np.hypot(2, 1)])
+    assert list(beyond) == [False, True, True]
+
+
+def test_score_instances_counts_and_errors():
+    gt = [_line(0, 0, 100, 0), _line(0, 50, 100, 50)]
+    pred = [_line(0, 1, 100, 1), _line(0, 48, 100, 48), _line(0, 200, 50, 200)]  # 1 px and 2 px off, 1 extra
+    s = score_instances(pred, gt)
+    assert (s.tp, s.n_pred, s.n_gt) == (2, 3, 2)
+    assert s.f1 == pytest.approx(0.8)
+    assert sorted(s.centreline_errors) == pytest.approx([1.0, 2.0], abs=1e-6)
+
+
+def test_a_half_cable_is_not_a_match_and_an_overshoot_is_not_an_error():
+    gt = [_line(0, 0, 100, 0)]
+    assert score_instances([_line(0, 0, 40, 0)], gt).tp == 0
+    s = score_instances([_line(-10, 0, 100, 0)], gt)  # 10 px past the annotated end (e.g. a ferrule)
+    assert s.tp == 1 and s.centreline_errors[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_mask_iou_counts():
+    a = np.zeros((10, 10), np.uint8)
+    b = np.zeros((10, 10), np.uint8)
+    a[:5] = 255
+    b[:, :5] = 255
+    assert mask_iou(a, b) == (25, 75)
