@@ -89,6 +89,10 @@ def train_segmentation(out_dir, seed, epochs, samples_per_epoch, batch_size, ren
             raise click.BadParameter(f"must be ≥ 1 (got {value})", param_hint=name)
     cfg = TrainConfig(seed=seed, epochs=epochs, samples_per_epoch=samples_per_epoch, batch_size=batch_size,
                       time_budget_s=time_budget)
+    # torch's optimiser imports triton lazily; importing it after MuJoCo has opened an EGL context segfaults,
+    # so load it first.
+    import torch._dynamo  # noqa: F401
+
     train_frames, val_frames = _sim_training_frames(renders, seed) if renders > 0 else ([], [])
     command = "cell train segmentation " + " ".join(sys.argv[3:]) if len(sys.argv) > 3 else "cell train segmentation"
     with Progress(TextColumn("[bold]training"), BarColumn(), TextColumn("{task.completed}/{task.total} steps"),
@@ -177,18 +181,56 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights):
         raise CellError(f"{len(unreadable)} of {len(images)} image(s) could not be read: {', '.join(unreadable)}")
 
 
-def _sim_training_frames(n: int, seed: int):
-    """`n` simulator renders (rgb, cable mask) for training and n//5 for validation, from randomised sim cells.
+def _sim_training_frames(n: int, seed: int, config_path: str = "recipes/cells/sim.yaml"):
+    """`n` simulator renders (rgb, cable mask {0,1}) for training and max(1, n//5) for validation.
 
-    Lives on the cell side because perception/models must not import cell; arrays are what crosses over.
+    Each render comes from a freshly randomised sim cell (seed-derived), from one of its cameras; the gripper
+    camera is first moved to a random pose around `above_warehouse`. Lives on the cell side because
+    perception/models must not import cell; plain arrays are what crosses over.
     """
-    try:
-        from cell.devices.sim import render_cable_dataset
-    except ImportError:
-        raise CellError("--renders: the simulated cell offers no cable renders yet (cell.devices.sim."
-                        "render_cable_dataset); run with --renders 0") from None
-    frames = render_cable_dataset(n + max(1, n // 5), seed=seed)
-    return frames[:n], frames[n:]
+    import numpy as np
+    from rich.progress import Progress
+
+    from cell.config import load_cell_config
+    from cell.devices.sim import open_sim_cell
+
+    cfg = load_cell_config(config_path)
+    rng = np.random.default_rng([seed, 99])
+    total = n + max(1, n // 5)
+    frames = []
+    with Progress(transient=True) as bar:
+        task = bar.add_task("rendering sim frames", total=total)
+        k = 0
+        while len(frames) < total and k < 4 * total:
+            cell = open_sim_cell(cfg, seed=seed * 100_003 + k)
+            k += 1
+            try:
+                names = list(cell.cameras)
+                for name in names:
+                    if name == "gripper":
+                        pose = np.array(cell.pose("above_warehouse"), float)
+                        pose[:3] += rng.uniform([-0.06, -0.04, -0.04], [0.06, 0.04, 0.08])
+                        cell.robot.move_l(pose, 0.5, 2.0)
+                        for _ in range(300):
+                            if cell.robot.motion_done():
+                                break
+                            cell.clock.advance(0.02)
+                    frame = cell.cameras[name].grab()
+                    masks = cell.truth.masks(name)
+                    cable = np.zeros(frame.rgb.shape[:2], np.uint8)
+                    for key, m in masks.items():
+                        if key.startswith("cable"):
+                            cable |= (m > 0).astype(np.uint8)
+                    if cable.sum() >= 50:
+                        frames.append((frame.rgb, cable))
+                        bar.advance(task)
+            finally:
+                for close in cell.closers:
+                    close()
+    if len(frames) < 2:
+        raise CellError(f"{config_path}: the simulated cell gave no frames with a visible cable; run with --renders 0")
+    n_val = max(1, len(frames) // 6)
+    return frames[:-n_val], frames[-n_val:]
 
 
 # --- authoring ---
