@@ -196,20 +196,22 @@ class TickLoop:
 
     def record_changes(self) -> list[tuple[str, str, str | None]]:
         """Buffer an event for every node whose status differs from the last look; returns (path, status,
-        message) of those. The comparison runs in C (map/compress): a tick that changes nothing costs ~2 µs."""
+        message) of those when a tick listener wants them. The comparison runs in C (map/compress): a tick
+        that changes nothing costs ~2 µs."""
         statuses = list(map(self._status_of, self.nodes))
         last = self.last
         if statuses == last:
             return []
         self.last = statuses
         t, run_id, tick, nodes, paths = self.clock.now(), self.run_id, self.ticks, self.nodes, self.paths
-        changed = []
+        first = len(self.buffer)
+        append = self.buffer.append
         for i in compress(self._indices, map(operator.is_not, statuses, last)):
-            message = nodes[i].feedback_message or None
-            status = statuses[i]._value_  # the plain attribute; Enum.value is a slow descriptor
-            self.buffer.append((run_id, tick, t, paths[i], status, message))
-            changed.append((paths[i], status, message))
-        return changed
+            # ._value_ is the plain attribute; Enum.value is a slow descriptor
+            append((run_id, tick, t, paths[i], statuses[i]._value_, nodes[i].feedback_message or None))
+        if self.on_tick is None:
+            return []
+        return [row[3:] for row in self.buffer[first:]]  # (path, status, message)
 
     def tick(self) -> Status:
         """One tick of the root, its events recorded (the clock is advanced by the caller)."""
