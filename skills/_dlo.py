@@ -214,17 +214,19 @@ def to_gripper(T_base_g: np.ndarray, p_base: np.ndarray) -> np.ndarray:
 
 
 def image_tip(instances: list[CableInstance], toward: tuple[float, float], window_px: float,
-              index: int | None = None, near_px: np.ndarray | None = None,
-              near_radius_px: float = 60.0) -> tuple[np.ndarray, np.ndarray, CableInstance] | None:
+              index: int | None = None, near_px: np.ndarray | None = None, near_radius_px: float = 60.0,
+              mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, CableInstance] | None:
     """The tip in an image: (point px, unit direction px out of the cable, instance), or None.
 
     The tip is the endpoint farthest along ``toward`` (seed 001: min row in the gripper camera, min column in
     the side camera). With ``near_px`` (where the tip is expected, e.g. the grasp-time model projected) only
-    endpoints within ``near_radius_px`` of it compete (None if there is none) — the rest of
-    a grasped wire hangs in view too, and a finger may cut it into pieces. Its direction is a least-squares
-    line over the last ``window_px`` of centreline — a long chord averages out pixel noise, and the wire's
-    last segment is straight. The point is moved back by the wire's radius: the mask ends at the rounded end
-    cap, the tip is the centre of the cut face.
+    endpoints within ``near_radius_px`` of it compete (None if there is none) — the rest of a grasped wire
+    hangs in view too, and a finger may cut it into pieces.
+
+    The direction is the principal axis of the last ``window_px`` of wire: of the mask pixels there when
+    ``mask`` is given (symmetric about the centreline, so the spline's end effects do not tilt it), else of
+    the centreline points — a long window averages out pixel noise, and the wire's last segment is straight.
+    The point is the centreline's end projected onto that axis.
     """
     from perception.tip import select_tip
 
@@ -236,8 +238,6 @@ def image_tip(instances: list[CableInstance], toward: tuple[float, float], windo
     else:
         ends = [(float(np.linalg.norm(e - near_px)), float(e @ np.asarray(toward, float)), i, e)
                 for i, inst in enumerate(instances) for e in inst.endpoints]
-        if not ends:
-            return None
         close = [e for e in ends if e[0] <= near_radius_px]
         if not close:
             return None
@@ -251,11 +251,24 @@ def image_tip(instances: list[CableInstance], toward: tuple[float, float], windo
     if sel.sum() < 3:
         sel[-3:] = True
     seg = pts[sel]
-    centre = seg.mean(axis=0)
-    _, _, vt = np.linalg.svd(seg - centre)
+    samples = seg
+    if mask is not None:
+        ys, xs = np.nonzero(mask > 0)
+        pix = np.column_stack([xs, ys]).astype(float)
+        # mask pixels near this stretch of centreline (within the wire's radius + 1.5 px)
+        near = np.zeros(len(pix), bool)
+        lo, hi = seg.min(axis=0) - inst.radius_px - 3, seg.max(axis=0) + inst.radius_px + 3
+        box = np.all((pix >= lo) & (pix <= hi), axis=1)
+        if box.any():
+            cand = pix[box]
+            d2 = np.min(((cand[:, None, :] - seg[None, :, :]) ** 2).sum(axis=2), axis=1)
+            near[np.nonzero(box)[0][d2 <= (inst.radius_px + 1.5) ** 2]] = True
+        if near.sum() >= 10:
+            samples = pix[near]
+    centre = samples.mean(axis=0)
+    _, _, vt = np.linalg.svd(samples - centre)
     d = vt[0]
     if d @ (pts[-1] - seg[0]) < 0:
         d = -d
-    end = centre + float((pts[-1] - centre) @ d) * d  # the end projected on the fitted line
-    point = end - d * inst.radius_px
+    point = centre + float((pts[-1] - centre) @ d) * d  # the end projected on the fitted axis
     return point, d, inst

@@ -53,8 +53,10 @@ class CorrectTip(Skill):
         gripper_camera: str = Field("gripper", description="eye-in-hand camera (dx, dy, α)")
         side_camera: str = Field("side", description="fixed camera of the correction area (dz, β)")
         speed: float = Field(0.25, gt=0, description="TCP speed to the correction pose, m/s")
-        settle_s: float = Field(0.6, ge=0, description="cell seconds for the hanging wire to calm down")
-        tip_window_m: float = Field(0.006, gt=0, description="wire length the tip direction is fitted over, m")
+        settle_s: float = Field(0.4, ge=0, description="cell seconds for the hanging wire to calm down")
+        tip_window_m: float = Field(0.006, gt=0, description="wire length the gripper camera fits the tip "
+                                                             "direction over, m")
+        side_window_m: float = Field(0.012, gt=0, description="the same for the side camera (coarser pixels), m")
         search_radius_m: float = Field(0.008, gt=0, description="tip searched this close to the grasp-time model, m")
         max_angle_deg: float = Field(35.0, gt=0, description="a larger α or β is taken as a misdetection")
         method: str = Field("classical", description="segmentation method")
@@ -84,7 +86,8 @@ class CorrectTip(Skill):
         fg, fs = gcam.grab(), scam.grab()
         t0 = time.perf_counter()
         found = {}
-        for name, frame, toward in (("gripper", fg, (0.0, -1.0)), ("side", fs, (-1.0, 0.0))):
+        for name, frame, toward, window in (("gripper", fg, (0.0, -1.0), p.tip_window_m),
+                                            ("side", fs, (-1.0, 0.0), p.side_window_m)):
             res = perceive(frame.rgb, p.method)
             if not res.ok or not res.instances:
                 self._save(fg, fs, found)
@@ -93,17 +96,17 @@ class CorrectTip(Skill):
             if colour is not None:
                 instances = [i for i in instances
                              if pick_by_colour([i], frame.rgb, colour, 0.2) is not None] or instances
-            window_px = self._px_per_m(frame, T_bg) * p.tip_window_m
+            window_px = self._px_per_m(frame, T_bg) * window
             # where the grasp-time model puts the tip, as a pixel of this camera
             expected = project_points((T_bg @ np.r_[grasp["tip_g"], 1.0])[None, :3], frame.K, frame.T_base_cam)[0]
             tip = image_tip(instances, toward, window_px, near_px=expected,
-                            near_radius_px=p.search_radius_m * self._px_per_m(frame, T_bg))
+                            near_radius_px=p.search_radius_m * self._px_per_m(frame, T_bg), mask=res.mask)
             if tip is None:
                 self._save(fg, fs, found)
                 self.fail("tip_not_found", f"{name} camera: no wire tip")
             found[name] = tip
         perception_ms = 1000 * (time.perf_counter() - t0)
-        tip_g, x_side = self._estimate(T_bg, fg, found["gripper"], fs, found["side"])
+        tip_g, x_pair = self._estimate(T_bg, fg, found["gripper"], fs, found["side"])
         if tip_g is None:
             self._save(fg, fs, found)
             self.fail("tip_not_found", "the two cameras' tip rays do not meet the wire's plane")
@@ -120,7 +123,7 @@ class CorrectTip(Skill):
         self.measure(dx=dx, dy=dy, dz=dz, alpha_deg=float(np.degrees(alpha)), beta_deg=float(np.degrees(beta)),
                      tip_g=tip_g.position, direction_g=tip_g.direction,
                      tip_base=(T_bg @ np.r_[tip_g.position, 1.0])[:3], direction_base=T_bg[:3, :3] @ tip_g.direction,
-                     x_disagreement_mm=1000 * abs(x_side - dx), applied_position=p.position,
+                     x_disagreement_mm=1000 * abs(x_pair[0] - x_pair[1]), applied_position=p.position,
                      applied_orientation=p.orientation, perception_ms=round(perception_ms, 1))
         self._save(fg, fs, found)
         self.bb.set(keys.TIP_CORRECTION, {"tip_g": used, "measured": tip_g, "alpha": alpha, "beta": beta,
@@ -135,7 +138,8 @@ class CorrectTip(Skill):
     def _estimate(self, T_bg, fg, tip_gc, fs, tip_sc, rounds: int = 4):
         """Alternate the two cameras: gripper pixel ∩ plane z_g = dz, side pixel ∩ plane y_g = dy.
 
-        Returns (TipInGripper, the side camera's own x_g estimate) or (None, 0) when a ray misses its plane.
+        Returns (TipInGripper, (x_g by the gripper camera, x_g by the side camera)) or (None, None) when a ray
+        misses its plane.
         """
         z_axis, y_axis = T_bg[:3, 2], T_bg[:3, 1]
         (pg, dg, _), (ps, ds, _) = tip_gc, tip_sc
@@ -147,23 +151,24 @@ class CorrectTip(Skill):
             a = ray_plane(*pixel_ray(pg, fg.K, fg.T_base_cam), plane_z, z_axis)
             a2 = ray_plane(*pixel_ray(pg + step_g * dg, fg.K, fg.T_base_cam), plane_z, z_axis)
             if a is None or a2 is None:
-                return None, 0.0
+                return None, None
             dy = float(to_gripper(T_bg, a)[1])
             plane_y = T_bg[:3, 3] + dy * y_axis
             b = ray_plane(*pixel_ray(ps, fs.K, fs.T_base_cam), plane_y, y_axis)
             b2 = ray_plane(*pixel_ray(ps + step_s * ds, fs.K, fs.T_base_cam), plane_y, y_axis)
             if b is None or b2 is None:
-                return None, 0.0
+                return None, None
             dz = float(to_gripper(T_bg, b)[2])
         ag, bg = to_gripper(T_bg, a), to_gripper(T_bg, b)
         u = to_gripper(T_bg, a2) - ag  # gripper camera: direction in the x–y plane
         v = to_gripper(T_bg, b2) - bg  # side camera: direction in the x–z plane
         if abs(u[0]) < 1e-9 or abs(v[0]) < 1e-9:
-            return None, 0.0
+            return None, None
         t = np.array([1.0, u[1] / u[0], v[2] / v[0]]) * np.sign(u[0])
         t /= np.linalg.norm(t)
-        position = np.array([ag[0], ag[1], bg[2]])
-        return TipInGripper(position=position, direction=t), float(bg[0])
+        # x_g is seen by both cameras: their mean (the gripper camera's view of the end cap is foreshortened)
+        position = np.array([(ag[0] + bg[0]) / 2, ag[1], bg[2]])
+        return TipInGripper(position=position, direction=t), (float(ag[0]), float(bg[0]))
 
     def _save(self, fg, fs, found) -> None:
         imgs = []

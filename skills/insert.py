@@ -38,8 +38,8 @@ class Insert(Skill):
         hole: str = Field("terminal_1", description="hole name; its frame is hole_<hole> (z into the hole)")
         standoff: float = Field(0.015, gt=0, description="tip distance before the entry at the start, m")
         depth: float = Field(0.009, gt=0, description="tip depth into the hole at the end, m")
-        speed: float = Field(0.01, gt=0, description="insertion speed along the hole axis, m/s")
-        approach_speed: float = Field(0.2, gt=0, description="TCP speed to the stand-off, m/s")
+        speed: float = Field(0.015, gt=0, description="insertion speed along the hole axis, m/s")
+        approach_speed: float = Field(0.3, gt=0, description="TCP speed to the stand-off, m/s")
         block_force: float = Field(1.2, gt=0, description="push-back along the axis that means blocked, N")
 
     causes = ("no_grasp", "unknown_hole", "insertion_blocked")
@@ -79,7 +79,7 @@ class Insert(Skill):
         above[2, 3] += 0.03
         yield from self.move_and_wait(T_to_pose(above), p.approach_speed, 1.0)
         yield from self.move_and_wait(T_to_pose(T_start), p.approach_speed / 2, 1.0)
-        yield from self.wait_seconds(0.3)
+        yield from self.wait_seconds(0.2)
         robot.zero_ft_sensor()
         axis = T_hole[:3, 2]
         p0 = robot.tcp_pose()[:3]

@@ -34,4 +34,4 @@ tree:
         with: {hole: $hole, force_threshold: $pull_threshold_n, distance: 0.01}
       - skill: release
       - skill: retreat
-        with: {lift: 0.05, pose: home}
+        with: {lift: 0.05}
