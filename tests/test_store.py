@@ -211,3 +211,15 @@ def test_cell_home_env(monkeypatch, tmp_path):
     assert cell_home() == tmp_path / "h"
     monkeypatch.delenv("CELL_HOME")
     assert "harnesscell" in str(cell_home())
+
+
+def test_events_in_multi_row_chunks_keep_every_row_in_order(tmp_path):
+    store = Store(tmp_path / "x.db")
+    rid = _run(store, outcome="running")
+    rows = [(rid, i // 3, i * 0.02, f"root/n{i % 7}", ("RUNNING", "SUCCESS")[i % 2], None if i % 5 else "msg")
+            for i in range(1234)]  # more than two chunks, and a remainder
+    store.add_events(rows)
+    got = store.db.conn.execute("SELECT run, tick, t, node, status, message FROM events ORDER BY id").fetchall()
+    assert got == rows
+    store.add_events([])  # nothing to write is fine
+    store.close()
