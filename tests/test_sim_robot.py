@@ -187,3 +187,20 @@ def test_move_j_outside_the_joint_limits_or_workspace_is_refused(cell):
     with pytest.raises(SafetyError, match="workspace"):
         r.move_j([0.0, -1.57, 0.0, -1.57, 0.0, 0.0])  # arm straight up: TCP above the workspace box
     assert r.motion_done()
+
+
+def test_blocking_move_advances_the_clock_and_a_stopped_path_can_be_resumed(cell):
+    r = cell.robot
+    t0 = cell.clock.now()
+    r.move_l([0.35, -0.2, 0.25, *DOWN], 0.25, 1.2, asynchronous=False)
+    assert r.motion_done() and cell.clock.now() - t0 > 0.3
+    r.move_l([0.35, 0.1, 0.25, *DOWN], 0.25, 1.2)
+    cell.clock.advance(0.4)
+    r.stop_l(5.0)
+    run_until(cell, r.motion_done, timeout=1.0)
+    y_stop = r.tcp_pose()[1]
+    assert -0.2 < y_stop < 0.1  # stopped part way
+    r.move_l([0.35, 0.1, 0.25, *DOWN], 0.25, 1.2)  # planned from where it stopped
+    run_until(cell, r.motion_done)
+    cell.clock.advance(0.2)
+    assert pose_error(r.tcp_pose(), [0.35, 0.1, 0.25, *DOWN])[0] < 5e-4

@@ -150,8 +150,16 @@ class SimRobot(Robot):
             raise DeviceError("robot", f"protective stop ({self._protective_reason}); unlock it before moving")
 
     # --- commands -----------------------------------------------------------------------------
+    def _sync_q(self) -> None:
+        """Joints of the commanded pose, nearest the last known ones (after an interrupted path)."""
+        try:
+            self._q_cmd = self._ik_tcp(self._T(self._p_cmd, self._quat_cmd), self._q_cmd)
+        except UnreachableError:
+            pass
+
     def _move_l(self, pose: np.ndarray, speed: float, accel: float, asynchronous: bool) -> None:
         self._ready()
+        self._sync_q()
         T1 = pose_to_T(pose)
         q1 = motion.quat_from_R(T1[:3, :3])
         path = motion.LinearPath(self._p_cmd, self._quat_cmd, T1[:3, 3], q1, speed, accel)
@@ -178,6 +186,7 @@ class SimRobot(Robot):
 
     def _move_j(self, q: np.ndarray, speed: float, accel: float, asynchronous: bool) -> None:
         self._ready()
+        self._sync_q()
         if np.any(q < kin.Q_MIN) or np.any(q > kin.Q_MAX):
             raise UnreachableError(f"robot: joint target {np.round(q, 3).tolist()} is outside the joint limits ±2π")
         T1 = self._fk_tcp(q)
