@@ -15,6 +15,7 @@ Which one runs is chosen by name (`segment(rgb, method=…)`), e.g. from the cel
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import Any
 
@@ -139,6 +140,12 @@ class LearnedSegmenter:
                                   elapsed_ms=(time.perf_counter() - t0) * 1e3)
 
 
+@functools.lru_cache(maxsize=1)
+def default_segmenter() -> LearnedSegmenter:
+    """The LearnedSegmenter with the package's shipped weights, loaded once per process (read-only afterwards)."""
+    return LearnedSegmenter()
+
+
 def segment(rgb: np.ndarray, method: str = "learned", segmenter: LearnedSegmenter | None = None,
             **kwargs) -> SegmentationResult:
     """Cable mask by `method` ("learned" | "classical"); `segmenter` reuses a loaded LearnedSegmenter."""
@@ -146,7 +153,8 @@ def segment(rgb: np.ndarray, method: str = "learned", segmenter: LearnedSegmente
         return segment_classical(rgb, **kwargs)
     if method == "learned":
         try:
-            seg = segmenter if segmenter is not None else LearnedSegmenter(**kwargs)
+            seg = segmenter if segmenter is not None else (LearnedSegmenter(**kwargs) if kwargs
+                                                           else default_segmenter())
         except (FileNotFoundError, ValueError) as e:
             return SegmentationResult.failure(f"learned segmenter unavailable: {e}", "learned")
         return seg(rgb)

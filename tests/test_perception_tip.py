@@ -7,10 +7,12 @@ import pytest
 
 from perception.tip import (
     gripper_camera_correction,
+    grasped_instance,
     gripper_goal_for_tip,
     rot_y,
     rot_z,
     select_tip,
+    tip_of,
     side_camera_correction,
     tip_frame,
 )
@@ -89,3 +91,20 @@ def test_tip_frame_and_gripper_goal_put_the_tip_on_the_goal():
     T_base_grip = gripper_goal_for_tip(T_base_goal, 0.01, -0.02, 0.005)
     tip_in_base = T_base_grip[:3, :3] @ np.array([0.01, -0.02, 0.005]) + T_base_grip[:3, 3]
     np.testing.assert_allclose(tip_in_base, T_base_goal[:3, 3], atol=1e-12)
+
+
+def test_grasped_instance_is_the_one_leaving_the_fingers():
+    a = _inst([[100, 100], [200, 100]])
+    b = _inst([[300, 300], [300, 400]])
+    assert grasped_instance([a, b], np.array([305, 402])) == 1
+    assert grasped_instance([a, b], np.array([98, 101])) == 0
+    assert grasped_instance([a, b], np.array([600, 10])) is None
+
+
+def test_tip_direction_follows_a_curved_end():
+    # A circular arc of radius 200 px ending at angle 0: the tangent there is exactly +y (out of the cable).
+    a = np.linspace(-1.0, 0.0, 300)
+    inst = _inst(np.stack([200 * np.cos(a), 200 * np.sin(a)], axis=1))
+    p, d = tip_of(inst, at_start=False)
+    np.testing.assert_allclose(p, [200, 0], atol=1e-6)
+    assert np.degrees(np.arccos(d @ np.array([0.0, 1.0]))) < 0.5
