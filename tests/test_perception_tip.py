@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 
 from perception.tip import (
-    gripper_camera_correction,
     grasped_instance,
+    gripper_camera_correction,
     gripper_goal_for_tip,
     rot_y,
     rot_z,
     select_tip,
-    tip_of,
     side_camera_correction,
     tip_frame,
+    tip_of,
 )
 from perception.types import CableInstance, TipEstimate
 
