@@ -48,7 +48,7 @@ async def start_from_recipes_screen(pilot, app, name: str, trials: str = "1", re
 
 
 def status_line(app) -> str:
-    return app.get_screen("run").query_one("#run-status", Static).render().plain
+    return app.get_screen("run").query_one("#run-status").render().plain
 
 
 @pytest.mark.asyncio

@@ -54,6 +54,7 @@ from cell.ui.messages import (
     TrialEndedMessage,
     TrialStartedMessage,
 )
+from cell.ui.widgets.title_bar import TitleBar
 
 #: wall seconds between two tick messages to the UI (status changes in between are merged)
 TICK_MESSAGE_S = 0.1
@@ -191,8 +192,10 @@ class CellApp(App):
     def on_start_requested(self, message: StartRequested) -> None:
         self.start(message.path, trials=message.trials, seed=message.seed, realtime=message.realtime)
 
-    def start(self, path: Path, *, trials: int | None = None, seed: int = 0, realtime: bool | None = None) -> bool:
-        """Load ``path`` and run it in the worker; False (with a notification) when it cannot start."""
+    def start(self, path: Path, *, trials: int | None = None, seed: int = 0, realtime: bool | None = None,
+              overrides: dict[str, Any] | None = None) -> bool:
+        """Load ``path`` (``overrides`` replace recipe parameters, as ``cell run -p``) and run it in the worker;
+        False (with a notification) when it cannot start."""
         from cell.config import load_cell_config
         from cell.recipes import load_recipe
         from cell.runner import build_recipe_tree
@@ -206,7 +209,7 @@ class CellApp(App):
                         severity="error")
             return False
         try:
-            recipe = load_recipe(path)
+            recipe = load_recipe(path, overrides=overrides)
             config = load_cell_config(recipe.cell_path)
             rows = tree_rows(build_recipe_tree(recipe))
             runner = Runner(recipe, store=self.store, seed=seed, trials=trials,
@@ -371,6 +374,8 @@ class CellApp(App):
             self.live.log.append(entry)
         if (screen := self._run_screen()) is not None:
             screen.cell_state(entry)
+        for bar in self.screen.query(TitleBar):
+            bar.redraw()
 
     def on_label_saved(self, message: LabelSaved) -> None:
         self._refresh_data_screens()

@@ -2,9 +2,9 @@
 
     python -m cell.ui.screenshots docs/img            # tui_<screen>.svg at 120×40 and tui_<screen>_80x24.svg
 
-It runs recipes/smoke.yaml (2 trials, then a third that is stopped mid-way) into a throw-away run log, marks
-one outcome wrong and annotates its cause, and saves the Recipes, Run (live, mid-trial), History (with the
-label), Annotate dialog and Stats screens as SVG (`App.save_screenshot`).
+It runs recipes/smoke.yaml (2 trials, then one stopped and one e-stopped mid-way) into a throw-away run log,
+marks one outcome wrong and annotates its cause, and saves the Recipes, Run (live mid-trial, stopped,
+e-stopped), History (with the label), Annotate dialog and Stats screens as SVG (`App.save_screenshot`).
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
+#: slow moves, so that the live screenshot catches the robot on its way
+SLOW = {"speed": 0.05}
 SIZES = {"": (120, 40), "_80x24": (80, 24), "_200x50": (200, 50)}
 
 
@@ -53,16 +55,25 @@ async def _session(out: Path, suffix: str, size: tuple[int, int], recipes: Path,
         await pilot.pause(0.3)
         shot("recipes")
         # the run screen, live: real time, mid-trial
-        app.start(smoke, trials=1, seed=7, realtime=True)
+        app.start(smoke, trials=1, seed=7, realtime=True, overrides=SLOW)
         await _wait(pilot, lambda: app.get_screen("run").ready)
         tree = app.get_screen("run").query_one(LiveTree)
         await _wait(pilot, lambda: tree.status_of("smoke/go above warehouse") == "RUNNING")
+        await pilot.press("c", "c")  # the top camera: the whole table
         await pilot.pause(0.6)
         shot("run")
         await pilot.press("s")
         await _wait(pilot, lambda: app.live.finished)
         await pilot.pause(0.2)
         shot("run_stopped")
+        # e-stop in the middle of a move; the cell stays estopped until reset
+        app.start(smoke, trials=1, seed=8, realtime=True, overrides=SLOW)
+        await _wait(pilot, lambda: tree.status_of("smoke/go above warehouse") == "RUNNING")
+        await pilot.press("e")
+        await _wait(pilot, lambda: app.live.finished)
+        await pilot.pause(0.2)
+        shot("run_estopped")
+        await pilot.press("r")
         await pilot.press("3")
         await pilot.pause(0.3)
         history = app.screen

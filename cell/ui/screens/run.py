@@ -13,7 +13,8 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Static
+from textual.widget import Widget
+from textual.widgets import DataTable, Footer
 
 from cell.ui.screens.common import measurements_text, outcome_text
 from cell.ui.widgets import STATE_STYLE, CameraPreview, EventLog, LiveTree, TitleBar
@@ -21,6 +22,23 @@ from cell.ui.widgets import STATE_STYLE, CameraPreview, EventLog, LiveTree, Titl
 
 #: attempts listed in the run screen's table (newest first)
 ATTEMPT_ROWS = 50
+
+
+class StatusLines(Widget):
+    """The two status lines; `set` repaints them without a new layout (they have a fixed height)."""
+
+    DEFAULT_CSS = "StatusLines { height: 2; }"
+
+    def __init__(self, *, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self.text = Text()
+
+    def set(self, text: Text) -> None:
+        self.text = text
+        self.refresh()
+
+    def render(self) -> Text:
+        return self.text
 
 
 def _clock(seconds: float) -> str:
@@ -42,7 +60,7 @@ class RunScreen(Screen):
 
     def compose(self) -> ComposeResult:
         yield TitleBar("Run")
-        yield Static(id="run-status")
+        yield StatusLines(id="run-status")
         with Horizontal(id="run-main"):
             with VerticalScroll(id="tree-pane"):
                 yield LiveTree(id="live-tree")
@@ -97,7 +115,7 @@ class RunScreen(Screen):
             text.append("no run yet: pick a recipe (1) and start it (g)", style="italic")
             text.append("\ncell ")
             text.append(f" {state} ", style=STATE_STYLE.get(state, "bold"))
-            self.query_one("#run-status", Static).update(text)
+            self.query_one(StatusLines).set(text)
             return
         text.append(live.recipe.name, style="bold")
         text.append(f"  trial {min(live.trial + 1, live.trials)}/{live.trials}")
@@ -108,11 +126,14 @@ class RunScreen(Screen):
         text.append(f"  elapsed {_clock(live.elapsed_s)}  cell t {live.t:.2f} s")
         text.append("\n")
         if live.finished:
+            if state in ("estopped", "faulted"):
+                text.append(f"{state.upper()}: press r to reset once the cell is safe", style="bold white on red")
+                text.append("  ")
             ok = sum(1 for e in live.ended if e["outcome"] == "success")
-            text.append(f"finished: {ok}/{len(live.ended)} succeeded", style="bold")
+            text.append(f"done: {ok}/{len(live.ended)} ok", style="bold")
             if live.ended:
                 last = live.ended[-1]
-                text.append("  last: ")
+                text.append(" · last ")
                 text.append_text(outcome_text(last["outcome"]))
                 if last["cause"]:
                     text.append(f" ({last['cause']})")
@@ -120,8 +141,6 @@ class RunScreen(Screen):
                     text.append(" · robot stopped")
             if live.error:
                 text.append(f"  {live.error.splitlines()[0]}", style="red")
-            if state in ("estopped", "faulted"):
-                text.append(f"  — cell {state}: press r to reset when it is safe", style="bold red")
         else:
             running = live.running_skill
             if running is None:
@@ -132,7 +151,7 @@ class RunScreen(Screen):
                 text.append(path.split("/")[-1], style="bold yellow")
                 if feedback:
                     text.append(f" — {feedback}", style="italic cyan")
-        self.query_one("#run-status", Static).update(text)
+        self.query_one(StatusLines).set(text)
 
     def _add_attempt(self, row) -> None:
         table = self.query_one("#run-attempts", DataTable)

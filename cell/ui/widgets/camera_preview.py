@@ -58,6 +58,7 @@ class CameraPreview(Widget):
         self.latest: dict[str, Path] = {}  # camera name → newest RGB artifact
         self.note: str = ""  # why no image is drawn ("" when one is)
         self._cache: tuple[Path, np.ndarray] | None = None
+        self._drawn: tuple[tuple, Text] | None = None  # ((path, cols, rows), half-block text)
 
     def set_cameras(self, names: list[str]) -> None:
         self.cameras = list(names)
@@ -119,5 +120,10 @@ class CameraPreview(Widget):
                 self.note = f"no preview: cannot read {path.name}"
             else:
                 caption.append(f"  {path.name}", style="grey50")
-                return Text("\n", no_wrap=True, overflow="crop").join([caption, half_block_text(rgb, cols, rows)])
+                caption.truncate(max(cols, 1), overflow="crop")
+                key = (path, cols, rows)
+                if self._drawn is None or self._drawn[0] != key:  # drawing the blocks is the costly part
+                    self._drawn = (key, half_block_text(rgb, cols, rows))
+                return Text("\n", no_wrap=True, overflow="crop").join([caption, self._drawn[1]])
+        caption.truncate(max(cols, 1), overflow="crop")
         return Text("\n").join([caption, Text(self.note, style="italic grey50")])

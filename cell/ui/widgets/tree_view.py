@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import py_trees
 from rich.text import Text
-from textual.widgets import Static
+from textual.widget import Widget
 
 from skills.base import node_path
 from skills.builder import describe
@@ -69,13 +69,17 @@ def tree_rows(root: py_trees.behaviour.Behaviour) -> list[TreeRow]:
     return rows
 
 
-class LiveTree(Static):
-    """The tree with node statuses; `show` sets the nodes, `set_statuses` the latest statuses and messages."""
+class LiveTree(Widget):
+    """The tree with node statuses; `show` sets the nodes, `set_statuses` the latest statuses and messages.
 
-    DEFAULT_CSS = "LiveTree { width: auto; }"
+    A status update repaints only this widget (``refresh()`` without layout): its height changes only when
+    a new tree is shown, and lines wider than the pane end in an ellipsis.
+    """
+
+    DEFAULT_CSS = "LiveTree { width: 100%; height: auto; }"
 
     def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
-        super().__init__("", id=id, classes=classes)
+        super().__init__(id=id, classes=classes)
         self.rows: list[TreeRow] = []
         self.statuses: dict[str, str] = {}
         self.messages: dict[str, str] = {}
@@ -84,12 +88,18 @@ class LiveTree(Static):
         self.rows = rows
         self.statuses = {}
         self.messages = {}
-        self._redraw()
+        self.refresh(layout=True)
 
     def set_statuses(self, statuses: dict[str, str], messages: dict[str, str]) -> None:
         self.statuses = dict(statuses)
         self.messages = dict(messages)
-        self._redraw()
+        self.refresh()
+
+    def get_content_height(self, container, viewport, width: int) -> int:
+        return max(1, len(self.rows))
+
+    def render(self) -> Text:
+        return self.render_text()
 
     def status_of(self, path: str) -> str:
         return self.statuses.get(path, "INVALID")
@@ -112,5 +122,3 @@ class LiveTree(Static):
                 text.append(f"  — {message}", style="italic cyan")
         return text
 
-    def _redraw(self) -> None:
-        self.update(self.render_text())
