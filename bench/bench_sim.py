@@ -71,40 +71,69 @@ def insertion_scene(seed: int = 2):
     return cell, pose, hole
 
 
-def rtf(cell, sim_seconds: float, tick: float = 1 / 50) -> tuple[float, float]:
-    """(sim seconds per wall second, sim seconds per CPU second of this process) while ticking the clock.
+def rtf(cell, sim_seconds: float, tick: float = 1 / 50, blocks: int = 6) -> dict[str, float]:
+    """Real-time factors while ticking the clock for ``sim_seconds`` in ``blocks`` equal blocks.
 
-    On a shared machine the wall figure depends on the other processes; the CPU figure is what one idle
-    core would give."""
-    n = int(round(sim_seconds / tick))
-    t0, c0 = time.perf_counter(), time.process_time()
-    for _ in range(n):
-        cell.clock.advance(tick)
-    return n * tick / (time.perf_counter() - t0), n * tick / (time.process_time() - c0)
+    ``wall``: sim seconds per wall second; ``cpu``: per CPU second of this process (what one idle core gives —
+    on a shared machine the wall figure depends on the other processes). Median and best block of each: the
+    best block is the one least disturbed by other load."""
+    n = max(1, int(round(sim_seconds / tick / blocks)))
+    wall, cpu = [], []
+    for _ in range(blocks):
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(n):
+            cell.clock.advance(tick)
+        wall.append(n * tick / (time.perf_counter() - t0))
+        cpu.append(n * tick / max(time.process_time() - c0, 1e-9))
+    return {"wall": statistics.median(wall), "wall_best": max(wall), "cpu": statistics.median(cpu),
+            "cpu_best": max(cpu)}
+
+
+def mj_step_cost(cell, steps: int = 300, repeats: int = 5) -> float:
+    """CPU µs per bare mj_step from the current state (best of ``repeats``; the state is restored each time)."""
+    import mujoco
+
+    m, d = cell.truth.world.model, cell.truth.world.data
+    kind = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.zeros(mujoco.mj_stateSize(m, kind))
+    mujoco.mj_getState(m, d, state, kind)
+    best = float("inf")
+    for _ in range(repeats):
+        mujoco.mj_setState(m, d, state, kind)
+        c0 = time.process_time()
+        for _ in range(steps):
+            mujoco.mj_step(m, d)
+        best = min(best, (time.process_time() - c0) / steps * 1e6)
+    mujoco.mj_setState(m, d, state, kind)
+    return best
 
 
 def bench_physics(console: Console, sim_seconds: float) -> dict:
     idle = open_sim_cell(load_cell_config("sim"), seed=2, resolution=(64, 48))
-    idle_rtf, idle_cpu = rtf(idle, sim_seconds)
+    idle_r = rtf(idle, sim_seconds)
+    idle_step = mj_step_cost(idle)
     idle.close()
     cell, pose, hole = insertion_scene()
     ins = pose.copy()
     ins[:3] += 0.018 * hole[:3, 2]
     cell.robot.move_l(ins, 0.01, 0.5)  # a slow insertion keeps the tip in contact with the hole all along
-    ins_rtf, ins_cpu = rtf(cell, sim_seconds)
+    cell.clock.advance(0.5)
+    ins_step = mj_step_cost(cell)
+    ins_r = rtf(cell, sim_seconds)
     depth = cell.truth.inserted_depth("terminal_1")
-    steps_per_s = ins_cpu / cell.truth.world.dt
     ncon = cell.truth.world.data.ncon
     cell.close()
-    t = Table(title="physics (dt 2 ms, 41-vertex 2 mm wire)")
-    for col in ("scene", "real-time factor (wall)", "per CPU second", "steps/CPU-s", "note"):
+    t = Table(title="physics real-time factor (dt 2 ms, 41-vertex 2 mm wire): median / best block")
+    for col in ("scene", "wall", "per CPU second", "bare mj_step (CPU)", "note"):
         t.add_column(col)
-    t.add_row("idle cell (baseline)", f"{idle_rtf:.1f}×", f"{idle_cpu:.1f}×", f"{idle_cpu / 0.002:.0f}",
-              "wire resting, robot still")
-    t.add_row("insertion", f"{ins_rtf:.1f}×", f"{ins_cpu:.1f}×", f"{steps_per_s:.0f}",
-              f"wire held, tip {depth * 1000:.1f} mm in, {ncon} contacts; {ins_cpu / idle_cpu:.2f}× the idle speed")
+    t.add_row("idle cell (baseline)", f"{idle_r['wall']:.1f}× / {idle_r['wall_best']:.1f}×",
+              f"{idle_r['cpu']:.1f}× / {idle_r['cpu_best']:.1f}×", f"{idle_step:.0f} µs", "wire resting, robot still")
+    t.add_row("insertion", f"{ins_r['wall']:.1f}× / {ins_r['wall_best']:.1f}×",
+              f"{ins_r['cpu']:.1f}× / {ins_r['cpu_best']:.1f}×", f"{ins_step:.0f} µs",
+              f"tip pushed {depth * 1000:.1f} mm into the hole, {ncon} contacts; "
+              f"{ins_r['cpu'] / idle_r['cpu']:.2f}× the idle speed")
     console.print(t)
-    return {"idle_rtf": idle_rtf, "insertion_rtf": ins_rtf, "insertion_cpu": ins_cpu}
+    return {"idle": idle_r, "insertion": ins_r, "insertion_step_us": ins_step}
 
 
 def bench_render(console: Console, repeats: int) -> dict:
@@ -200,8 +229,10 @@ def main() -> None:
     rend = bench_render(console, 5 if args.quick else 20)
     smoke = bench_smoke(console)
     console.print("targets: physics ≥ 5× real time · RGB ≤ 40 ms · smoke trial ≤ 10 s")
-    console.print(f"  physics insertion {phys['insertion_rtf']:.1f}× wall, {phys['insertion_cpu']:.1f}× per CPU second "
-                  f"({'ok' if phys['insertion_rtf'] >= 5 else 'wall BELOW TARGET'}); "
+    ins = phys["insertion"]
+    console.print(f"  physics insertion {ins['wall']:.1f}× wall (best block {ins['wall_best']:.1f}×), "
+                  f"{ins['cpu']:.1f}× per CPU second (best {ins['cpu_best']:.1f}×) "
+                  f"({'ok' if ins['wall'] >= 5 else 'wall BELOW TARGET'}); "
                   f"RGB worst {max(rend.values()):.1f} ms ({'ok' if max(rend.values()) <= 40 else 'ABOVE TARGET'})"
                   + ("" if smoke is None else f"; smoke {smoke:.1f} s ({'ok' if smoke <= 10 else 'ABOVE TARGET'})"))
 
