@@ -5,8 +5,8 @@ and the fixed cameras' frames; the ``sim:`` block; device options) and returns a
 the simulator's ground truth.
 
 Time is lockstep: only ``cell.clock.advance(dt)`` steps physics (several mj_steps), so a run is
-deterministic for a seed and faster than real time; ``sim.realtime: true`` paces it to the wall clock for
-watching. Devices never step physics themselves — except a blocking (``asynchronous=False``) robot move,
+deterministic for a seed and faster than real time; ``sim.realtime: true`` (or ``CELL_SIM_REALTIME=1`` in the
+environment) paces it to the wall clock for watching. Devices never step physics themselves — except a blocking (``asynchronous=False``) robot move,
 which advances the shared clock until the motion ends, as time would pass on a real cell.
 
 Robot semantics (ur_rtde-like): move_l/move_j plan a trapezoidal trajectory (Cartesian line + slerp, or
@@ -20,6 +20,7 @@ the robot (protective stop) until `unlock_protective_stop()`.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -654,7 +655,8 @@ def open_sim_cell(config: CellConfig, seed: int = 0, overrides: dict[str, Any] |
 
     xml, info = build_mjcf(sample, frames, T_tcp0, gripper_opts.max_width, cam_opts)
     world = World(xml, info, sample)
-    clock = SimClock(world, realtime=settings.realtime)
+    realtime = settings.realtime or os.environ.get("CELL_SIM_REALTIME", "") not in ("", "0")
+    clock = SimClock(world, realtime=realtime)
     robot = SimRobot(world, clock, robot_opts, config.limits, q_start)
     gripper = SimGripper(world, gripper_opts, config.limits)
     cameras = {name: SimCamera(name, world, opt, frames.get(opt.frame) if opt.frame else None,
