@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cell.geometry import pose_to_T
 from cell.sim.parts import Fragment, cable as cable_part, cameras, gripper, table, terminal
 from cell.sim.randomize import SceneSample
 from cell.sim.settings import SimCameraOptions
@@ -49,8 +50,6 @@ def build_mjcf(sample: SceneSample, frames: dict[str, np.ndarray], T_base_tcp0: 
     hand_children = []
     for name, opt in camera_opts.items():
         if opt.T_tcp_cam is not None:
-            from cell.geometry import pose_to_T
-
             hand_children.append(cameras.camera_xml(name, pose_to_T(opt.T_tcp_cam), opt.fovy))
         else:
             T = frames[opt.frame]

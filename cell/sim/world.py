@@ -22,6 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 
 from cell.errors import ConfigError  # noqa: E402
+from cell.sim.parts import quat_wxyz  # noqa: E402
 from cell.sim.parts.gripper import FINGER_GEOMS, PREFIX as GRIPPER  # noqa: E402
 from cell.sim.parts.terminal import body_name as terminal_body  # noqa: E402
 from cell.sim.randomize import SceneSample  # noqa: E402
@@ -109,8 +110,6 @@ class World:
 
     def set_target(self, T: np.ndarray) -> None:
         """Move the mocap target (commanded TCP pose)."""
-        from cell.sim.parts import quat_wxyz
-
         self.data.mocap_pos[self.mocap] = T[:3, 3]
         self.data.mocap_quat[self.mocap] = quat_wxyz(T[:3, :3])
 
