@@ -10,10 +10,12 @@ sequence of 7 selectors over 41 leaves and one RUNNING leaf that keeps the tree 
 - ``churn``: "flipper" leaves alternating SUCCESS/FAILURE with periods of 2–8 ticks, so ~5.5 nodes change
   status every tick and every change is an SQLite row — far more logging than a robot task makes.
 
-    .venv/bin/python bench/bench_runner.py [--ticks 5000] [--repeats 5] [--tree trivial|churn|both]
+    .venv/bin/python bench/bench_runner.py [--ticks 3000] [--repeats 15] [--tree trivial|churn|both]
 
-Prints, per tree, the per-tick cost of each path (best of the repeats, median in brackets), the events
-written per tick and the ratio runner / bare. Repeats are interleaved so load drifts hit both paths alike.
+Each repeat measures bare, runner and runner + Tick events back to back, so a ratio compares runs made
+under the same machine load. Prints, per tree, the best per-tick cost of each path, the events written per
+tick, and the median [quartiles] of the per-repeat ratios — of CPU time of the process (all threads, the
+event writer included; robust on a shared machine) and of wall time.
 """
 
 from __future__ import annotations
@@ -132,8 +134,8 @@ def through_runner(ticks: int, kind: str, folder: Path, cell_yaml: Path, on_even
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--ticks", type=int, default=5000)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--ticks", type=int, default=3000)
+    ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--tree", choices=["trivial", "churn", "both"], default="both")
     args = ap.parse_args()
     kinds = ["trivial", "churn"] if args.tree == "both" else [args.tree]
@@ -157,18 +159,26 @@ def main() -> None:
                     wall, cpu, _ = through_runner(args.ticks, kind, folder, cell_yaml, on_event=lambda e: None)
                     r["tick events"].append((wall, cpu))
                     bar.advance(task)
-    print(f"50-node tree, {args.ticks} ticks per measurement, best of {args.repeats}; µs per tick as CPU time of "
-          f"the process (all threads) | wall time")
+    print(f"50-node tree, {args.ticks} ticks per measurement, {args.repeats} repeats; per tick: best CPU time of "
+          f"the process (all threads) | best wall time; ratio to bare: median [quartiles] over the repeats")
     for kind, r in results.items():
         b_cpu, b_wall = min(c for _, c in r["bare"]), min(w for w, _ in r["bare"])
         print(f"[{kind}]  {statistics.mean(r['events']):.2f} events/tick logged to SQLite")
-        print(f"  bare py_trees tick_once   : cpu {b_cpu * 1e6:7.1f} | wall {b_wall * 1e6:7.1f}")
+        print(f"  bare py_trees tick_once   : cpu {b_cpu * 1e6:6.1f} µs | wall {b_wall * 1e6:6.1f} µs")
         for path, label in (("runner", "through the runner"), ("tick events", "runner + Tick events")):
             cpu, wall = min(c for _, c in r[path]), min(w for w, _ in r[path])
-            print(f"  {label:26s}: cpu {cpu * 1e6:7.1f} | wall {wall * 1e6:7.1f}"
-                  f"   ratio cpu {cpu / b_cpu:.3f}x | wall {wall / b_wall:.3f}x")
-    print("aim: ratio runner / bare <= 1.2x ('runner + Tick events' adds the on_event callback a UI uses)."
-          " CPU time is the robust figure on a shared machine; wall time includes waiting for a core.")
+            rc = _quartiles([c / bc for (_, c), (_, bc) in zip(r[path], r["bare"])])
+            rw = _quartiles([w / bw for (w, _), (bw, _) in zip(r[path], r["bare"])])
+            print(f"  {label:26s}: cpu {cpu * 1e6:6.1f} µs | wall {wall * 1e6:6.1f} µs   ratio cpu {rc[1]:.3f}x "
+                  f"[{rc[0]:.3f}–{rc[2]:.3f}] | wall {rw[1]:.3f}x [{rw[0]:.3f}–{rw[2]:.3f}]")
+    print("aim: runner / bare <= 1.2x ('runner + Tick events' adds the on_event callback a UI uses)")
+
+
+def _quartiles(xs: list[float]) -> tuple[float, float, float]:
+    if len(xs) < 2:
+        return (xs[0], xs[0], xs[0])
+    q = statistics.quantiles(xs, n=4)
+    return (q[0], statistics.median(xs), q[2])
 
 
 if __name__ == "__main__":
