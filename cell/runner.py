@@ -108,8 +108,9 @@ class TrialStarted:
 
 @dataclass(frozen=True)
 class Tick:
-    """After each tick: ``statuses`` maps every node path to its status value ('RUNNING', 'SUCCESS', …);
-    ``changed`` lists (path, status, message) of the nodes whose status changed in this tick."""
+    """After each tick: ``statuses`` maps every node path to its status value ('RUNNING', 'SUCCESS', …) —
+    treat it as read-only: a tick that changed nothing passes the previous tick's dict again; ``changed``
+    lists (path, status, message) of the nodes whose status changed in this tick."""
 
     run_id: int
     tick: int
@@ -193,6 +194,7 @@ class TickLoop:
         self._last_flush = time.monotonic()
         self._status_of = operator.attrgetter("status")
         self._indices = range(len(self.nodes))
+        self._statuses: dict[str, str] | None = None
 
     def record_changes(self) -> list[tuple[str, str, str | None]]:
         """Buffer an event for every node whose status differs from the last look; returns (path, status,
@@ -219,8 +221,9 @@ class TickLoop:
         self.ticks += 1
         changed = self.record_changes()
         if self.on_tick is not None:
-            self.on_tick(Tick(self.run_id, self.ticks, self.clock.now(),
-                              {p: s._value_ for p, s in zip(self.paths, self.last)}, tuple(changed)))
+            if changed or self._statuses is None:  # unchanged: the same (read-only) dict as the last Tick
+                self._statuses = dict(zip(self.paths, [s._value_ for s in self.last]))
+            self.on_tick(Tick(self.run_id, self.ticks, self.clock.now(), self._statuses, tuple(changed)))
         if len(self.buffer) >= EVENT_FLUSH_ROWS or time.monotonic() - self._last_flush > EVENT_FLUSH_S:
             self.flush()
         return self.root.status

@@ -86,6 +86,17 @@ def test_trials_succeed_and_everything_is_logged(store, cell_yaml):
     assert set(ticks[0].statuses) == {"smoke", "smoke/to above", "smoke/open", "smoke/snap side", "smoke/settle",
                                       "smoke/to home"}
     assert ("smoke", "RUNNING", None) in ticks[0].changed
+    # every Tick's statuses are the replay of the changes so far, and they match the logged events
+    first_run = summary["runs"][0]["id"]
+    state = dict.fromkeys(ticks[0].statuses, "INVALID")
+    replayed = []
+    for tick in (t for t in ticks if t.run_id == first_run):
+        for path, status, message in tick.changed:
+            state[path] = status
+            replayed.append((tick.tick, path, status))
+        assert tick.statuses == state
+    assert ticks[-1].statuses["smoke"] == "SUCCESS"
+    assert replayed == [(e["tick"], e["node"], e["status"]) for e in events(store, first_run)]
     states = [(e.old, e.new) for e in got if isinstance(e, StateChanged)]
     assert states[:2] == [("offline", "idle"), ("idle", "running")] and states[-1] == ("idle", "offline")
 
