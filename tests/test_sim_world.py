@@ -129,3 +129,16 @@ def test_bad_sim_settings_are_one_line_errors_naming_the_key():
         open_sim_cell(cfg, overrides={"sim": {"randomize": {"cable_length": [0.6, 0.3]}}})
     with pytest.raises(ConfigError, match="frames: the sim cell needs frame"):
         open_sim_cell(cfg, overrides={"cameras": {"top": {"frame": "nowhere"}}})
+
+
+def test_an_unstable_world_is_a_device_error_not_a_silent_reset():
+    from cell.errors import DeviceError
+
+    c = open_sim_cell(load_cell_config("sim"), seed=0, resolution=(32, 24))
+    try:
+        w = c.truth.world
+        w.data.qvel[0] = np.nan  # blow the state up
+        with pytest.raises(DeviceError, match="unstable"):
+            c.clock.advance(0.02)
+    finally:
+        c.close()

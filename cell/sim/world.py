@@ -21,7 +21,7 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 
-from cell.errors import ConfigError  # noqa: E402
+from cell.errors import ConfigError, DeviceError  # noqa: E402
 from cell.sim.parts import quat_wxyz  # noqa: E402
 from cell.sim.parts.gripper import FINGER_GEOMS, PREFIX as GRIPPER  # noqa: E402
 from cell.sim.parts.terminal import body_name as terminal_body  # noqa: E402
@@ -46,6 +46,7 @@ class World:
         self._post_tick: list[Callable[[World], None]] = []
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._carry = 0.0
+        self._bad_qacc = 0
         m = self.model
         self.hand_body = m.body(GRIPPER + "hand").id
         self.mocap = int(m.body_mocapid[m.body(GRIPPER + "target").id])
@@ -85,8 +86,14 @@ class World:
                 for cb in per_step:
                     cb(k)
                 mujoco.mj_step(m, d)
-        if not np.all(np.isfinite(d.qpos)):
-            raise RuntimeError("sim: physics diverged (non-finite state)")
+        bad = sum(int(d.warning[w].number) for w in (mujoco.mjtWarning.mjWARN_BADQACC,
+                                                     mujoco.mjtWarning.mjWARN_BADQVEL,
+                                                     mujoco.mjtWarning.mjWARN_BADQPOS))
+        if bad > self._bad_qacc or not np.all(np.isfinite(d.qpos)):
+            # MuJoCo resets an unstable state silently; a reset world must not pass for a running one
+            self._bad_qacc = bad
+            raise DeviceError("sim", f"physics became unstable at t = {d.time:.3f} s (MuJoCo reset the state); "
+                                     "lower sim.timestep or stiffen the scene settings")
         for fn in self._post_tick:
             fn(self)
         return n
