@@ -50,7 +50,7 @@ from py_trees.common import Status
 from cell.config import CellConfig, load_cell_config
 from cell.devices import open_cell
 from cell.devices.base import Cell
-from cell.errors import CellError, ConfigError, DeviceError, EmergencyStop
+from cell.errors import CellError, ConfigError, DeviceError, EmergencyStop, LifecycleError
 from cell.lifecycle import CellLifecycle
 from cell.store import Store
 from skills.base import AttemptRecord, Skill, node_path
@@ -376,7 +376,10 @@ class Runner:
         finally:
             restore()
         if self.lifecycle.state == "idle":
-            self.lifecycle.disconnect()
+            try:
+                self.lifecycle.disconnect()
+            except LifecycleError:  # e-stopped or faulted by another thread just now: that state stays
+                pass
         successes = sum(1 for r in runs if r["outcome"] == "success")
         return {"recipe": self.recipe.name, "batch": self.batch, "trials": self.trials, "successes": successes,
                 "runs": runs}
@@ -441,7 +444,7 @@ class Runner:
                     loop = TickLoop(root, clock=cell.clock, dt=1.0 / config.tick_hz, store=self.store,
                                     run_id=run_id,
                                     on_tick=self._emit if self.on_event is not None and self.tick_events else None)
-                    self.lifecycle.start()
+                    self._start_lifecycle()
                     try:
                         end = self._tick_until_done(cell, loop, recorder, t0)
                     finally:
@@ -468,9 +471,25 @@ class Runner:
         self._emit(TrialEnded(run_id, trial, end.outcome, end.cause, duration))
         return {"id": run_id, "outcome": end.outcome, "failure_cause": end.cause, "duration_s": round(duration, 4)}
 
+    def _start_lifecycle(self) -> None:
+        """idle → running; an e-stop or fault that arrived while the cell was opening ends the trial."""
+        try:
+            self.lifecycle.start()
+        except LifecycleError:
+            if self.lifecycle.state == "estopped":
+                raise _TrialEnd("estopped", None, "e-stopped before the first tick") from None
+            if self.lifecycle.state == "faulted":
+                raise _TrialEnd("failure", "device_fault", "the cell faulted before the first tick") from None
+            raise
+
     def _finish_lifecycle(self) -> None:
+        """running/paused → idle, unless another thread e-stopped or faulted the cell meanwhile (kept)."""
         if self.lifecycle.state in ("running", "paused"):
-            self.lifecycle.finish()
+            try:
+                self.lifecycle.finish()
+            except LifecycleError:
+                if self.lifecycle.state not in ("estopped", "faulted"):
+                    raise
 
     def _close_cell(self, cell: Cell, loop: TickLoop | None) -> None:
         try:

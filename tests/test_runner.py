@@ -399,3 +399,20 @@ def test_a_crash_inside_the_tick_loop_fails_the_trial_safely(store, cell_yaml):
     assert summary["runs"][0]["failure_cause"] == "internal_error"
     assert "the UI callback crashed" in store.run(summary["runs"][0]["id"])["message"]
     assert factory.cells[0].robot.stops >= 1  # halted: the move in progress was stopped
+
+
+def test_estop_while_the_cell_opens_ends_the_trial_estopped(store, cell_yaml):
+    factory = FakeCellFactory()
+    box = []
+
+    def opening(config, seed):
+        cell = factory(config, seed)
+        box[0].estop()  # the operator hits e-stop while the world is being built
+        return cell
+
+    runner = Runner(TreeRecipe("x", smoke_tree, cell=cell_yaml, trials=2), store=store, cell_factory=opening)
+    box.append(runner)
+    summary = runner.run()
+    assert [r["outcome"] for r in summary["runs"]] == ["estopped"]
+    assert runner.lifecycle.state == "estopped"
+    assert factory.cells[0].robot.commands == [("stop_l",)]  # nothing moved; the cell was closed with a stop
