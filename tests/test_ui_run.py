@@ -178,3 +178,26 @@ async def test_a_bad_recipe_is_a_notification_not_a_traceback(app):
         assert app.live is None
         [note] = [n for n in app._notifications if "cannot start" in n.title]
         assert note.severity == "error" and "no_such_skill" in note.message and "broken.yaml" in note.message
+
+
+@pytest.mark.asyncio
+async def test_quit_during_a_run_stops_it_cleanly_first(app):
+    async with app.run_test(size=(120, 40)) as pilot:
+        await start_from_recipes_screen(pilot, app, "tiny")
+        tree = app.screen.query_one(LiveTree)
+        await wait_for(pilot, lambda: tree.status_of("tiny/creep") == "RUNNING", what="creep running")
+        run_id = app.live.run_id
+        await pilot.press("q")
+        await wait_for(pilot, lambda: not app.is_running, what="the app to exit")
+    assert app.reader.run(run_id)["outcome"] == "stopped"  # closed in the log, not left 'running'
+
+
+@pytest.mark.asyncio
+async def test_f9_estops_even_while_typing_in_a_field(app):
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.click("#seed")
+        assert app.focused.id == "seed"
+        await pilot.press("4", "f9")
+        assert app.screen.query_one("#seed").value in ("04", "40")  # typing still types
+        assert app.lifecycle.state == "estopped"
+        assert any("E-STOP" in n.message for n in app._notifications)
