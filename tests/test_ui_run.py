@@ -201,3 +201,26 @@ async def test_f9_estops_even_while_typing_in_a_field(app):
         assert app.screen.query_one("#seed").value in ("04", "40")  # typing still types
         assert app.lifecycle.state == "estopped"
         assert any("E-STOP" in n.message for n in app._notifications)
+
+
+@pytest.mark.asyncio
+async def test_a_device_fault_is_a_notification_and_the_cell_stays_faulted_until_reset(tmp_path):
+    from cell.errors import DeviceError
+
+    def unplugged(config, seed):
+        raise DeviceError("robot", "no answer from 192.168.1.10:30004")
+
+    app = create_app(db=tmp_path / "cell.db", recipes_dir=write_recipes(tmp_path / "recipes"),
+                     cell_factory=unplugged, realtime=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        assert app.start(tmp_path / "recipes" / "quick.yaml")
+        await wait_for(pilot, lambda: app.live.finished, what="the failed batch")
+        [ended] = app.live.ended
+        assert (ended["outcome"], ended["cause"]) == ("failure", "device_fault")
+        assert app.lifecycle.state == "faulted"
+        assert any("device fault" in n.message and n.severity == "error" for n in app._notifications)
+        assert "FAULTED: press r to reset" in status_line(app)
+        assert "192.168.1.10" in app.reader.run(ended["run_id"])["message"]
+        assert not app.start(tmp_path / "recipes" / "quick.yaml")  # refused while faulted
+        await pilot.press("r")
+        await wait_for(pilot, lambda: app.lifecycle.state == "idle", what="reset")
