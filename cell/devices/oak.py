@@ -181,7 +181,7 @@ class QueueCamera(Camera):
         the device's exposure time; a stamp from another clock base falls back to the time of reception."""
         ts = msg.getTimestamp().total_seconds() - self._t0
         now = time.monotonic() - self._t0
-        return ts if -1.0 <= ts <= now + 1e-3 else now
+        return ts if 0.0 <= ts <= now + 1e-3 else now
 
     def grab(self) -> Frame:
         msg = self._next_message()
@@ -227,12 +227,12 @@ class OakCamera(QueueCamera):
                 K = np.asarray(calib.getCameraIntrinsics(socket, *size), dtype=float)
                 dist = np.asarray(calib.getDistortionCoefficients(socket), dtype=float)
                 self.intrinsics = Intrinsics(K, dist, *size)
+            self._t0 = time.monotonic()  # before the first frame can be stamped
             p.start()
             self._pipeline = p
         except RuntimeError as e:
             self._pipeline = None
             raise DeviceError(self.name, f"OAK {info.getDeviceId()}: {' '.join(str(e).split())[:200]}") from None
-        self._t0 = time.monotonic()
 
     def status(self) -> str:
         mount = "eye-in-hand" if self._T_tcp_cam is not None else "fixed"

@@ -92,12 +92,14 @@ class ReplayCamera(QueueCamera):
             if self.opts.width is not None:
                 node.setSize(self.opts.width, self.opts.height)
             self._queue = node.out.createOutputQueue(maxSize=1, blocking=False)
+            self._t0 = time.monotonic()  # before the first frame can be stamped
             try:
                 p.start()
             except RuntimeError as e:
                 raise DeviceError(self.name, f"cannot replay {self.source}: {' '.join(str(e).split())[:200]}") from None
             self._pipeline = p
-        self._t0 = time.monotonic()
+        if self.mode == "folder":
+            self._t0 = time.monotonic()
         self._index = 0
 
     @property

@@ -277,7 +277,7 @@ class URRobot(Robot):
         self._cache = (now, st)
         return st
 
-    def _check_faults(self, st: dict) -> None:
+    def _check_faults(self, st: dict, settle: bool = True) -> None:
         bits = st["safety_bits"]
         if bits & ((1 << SAFETY_BIT_ESTOP) | (1 << SAFETY_BIT_ROBOT_ESTOP) | (1 << SAFETY_BIT_SYSTEM_ESTOP)) \
                 or st["safety_mode"] in (6, 7):
@@ -289,6 +289,11 @@ class URRobot(Robot):
             raise DeviceError(self.name, "protective stop (collision, force or limit violation); remove the cause, "
                               "unlock it on the pendant (or robot.recover()), then run again")
         if st["runtime"] != RUNTIME_PLAYING:
+            if settle:
+                # the client updates its state variable by variable: a stop can show in runtime_state a package
+                # before its reason shows in the safety bits; look again before naming the cause
+                time.sleep(0.01)
+                return self._check_faults(self._state(fresh=True), settle=False)
             self._mode = None
             raise DeviceError(self.name, "the rtde_control script is not running on the controller (stopped on the "
                               "pendant or by an error); reconnect to upload it again")
