@@ -703,15 +703,32 @@ def _sim_group() -> click.Group:
 sim_views = _sim_group()
 
 
-def _open_sim(cell_ref: str, seed: int, pose: str | None = None):
+def _overrides(settings: tuple[str, ...]) -> dict:
+    """``--set sim.cable_count=3`` … → a nested dict (values parsed as YAML)."""
+    import yaml
+
+    out: dict = {}
+    for item in settings:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise click.BadParameter(f"{item!r}: write KEY=VALUE, e.g. sim.cable_count=3", param_hint="--set")
+        node = out
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = yaml.safe_load(value)
+    return out
+
+
+def _open_sim(cell_ref: str, seed: int, pose: str | None = None, settings: tuple[str, ...] = ()):
     from cell.config import load_cell_config
-    from cell.devices import open_cell
+    from cell.devices.sim import open_sim_cell
     from cell.errors import ConfigError
 
     config = load_cell_config(cell_ref)
     if not config.is_sim:
         raise ConfigError(f"{config.path}: robot.type is {config.robot.type!r}; `cell sim` needs a sim cell")
-    cell = open_cell(config, seed=seed)
+    cell = open_sim_cell(config, seed=seed, overrides=_overrides(settings))
     if pose is not None:
         cell.robot.move_l(cell.pose(pose), 0.5, 2.0)
         t0 = cell.clock.now()
@@ -729,7 +746,10 @@ def _open_sim(cell_ref: str, seed: int, pose: str | None = None):
 @click.option("--pose", default=None, help="named pose to move the robot to first (e.g. correction)")
 @click.option("--depth", "kind", flag_value="depth", help="write the depth image (colour-mapped, near = warm)")
 @click.option("--seg", "kind", flag_value="seg", help="write the ground-truth instance masks")
-def sim_view(camera: str, out: str, seed: int, cell_ref: str, pose: str | None, kind: str | None) -> None:
+@click.option("--set", "settings", multiple=True, metavar="KEY=VALUE",
+              help="override a cell-config value, e.g. --set sim.cable_count=3 (repeatable)")
+def sim_view(camera: str, out: str, seed: int, cell_ref: str, pose: str | None, kind: str | None,
+             settings: tuple[str, ...]) -> None:
     """Render one camera of the simulated cell to a PNG."""
     from pathlib import Path
 
@@ -737,7 +757,7 @@ def sim_view(camera: str, out: str, seed: int, cell_ref: str, pose: str | None, 
 
     from cell.devices.sim import view_image
 
-    cell = _open_sim(cell_ref, seed, pose)
+    cell = _open_sim(cell_ref, seed, pose, settings)
     try:
         img = view_image(cell, camera, kind or "rgb")
     finally:
@@ -753,14 +773,16 @@ def sim_view(camera: str, out: str, seed: int, cell_ref: str, pose: str | None, 
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--cell", "cell_ref", default="sim", show_default=True, help="cell config path or name")
 @click.option("--sampled", is_flag=True, help="also list every randomised value of this seed")
-def sim_info(seed: int, cell_ref: str, sampled: bool) -> None:
+@click.option("--set", "settings", multiple=True, metavar="KEY=VALUE",
+              help="override a cell-config value, e.g. --set sim.cable_count=3 (repeatable)")
+def sim_info(seed: int, cell_ref: str, sampled: bool, settings: tuple[str, ...]) -> None:
     """List the simulated cell's parts (and, with --sampled, the randomised values of the seed)."""
     from rich.console import Console
     from rich.table import Table
 
     from cell.devices.sim import describe
 
-    cell = _open_sim(cell_ref, seed)
+    cell = _open_sim(cell_ref, seed, settings=settings)
     try:
         table = Table(title=f"sim cell {cell.config.name!r}, seed {seed}")
         table.add_column("part")

@@ -31,3 +31,14 @@ def test_sim_info_lists_the_parts_and_sampled_values():
     for part in ("cable0", "terminal_1", "gripper", "camera side", "camera top", "camera gripper"):
         assert part in res.output
     assert "cable_length:" in res.output and "seed: 7" in res.output
+
+
+def test_sim_set_overrides_a_config_value_and_rejects_bad_ones():
+    runner = CliRunner()
+    res = runner.invoke(cli, ["sim", "info", "--set", "sim.cable_count=2"])
+    assert res.exit_code == 0, res.output
+    assert "cable1" in res.output
+    res = runner.invoke(cli, ["sim", "info", "--set", "sim.cable_count=9"])
+    assert res.exit_code == 1 and "sim.cable_count" in res.output
+    res = runner.invoke(cli, ["sim", "info", "--set", "nonsense"])
+    assert res.exit_code == 2 and "KEY=VALUE" in res.output

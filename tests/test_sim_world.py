@@ -142,3 +142,28 @@ def test_an_unstable_world_is_a_device_error_not_a_silent_reset():
             c.clock.advance(0.02)
     finally:
         c.close()
+
+
+def test_several_wires_lie_side_by_side_each_with_its_own_mask_and_record():
+    c = open_sim_cell(load_cell_config("sim"), seed=4, resolution=(320, 240),
+                      overrides={"sim": {"cable_count": 3, "cable": {"diameter": 0.004}}})
+    try:
+        t = c.truth
+        assert t.cables == ["cable0", "cable1", "cable2"]
+        starts = np.array([t.centreline(k)[0] for k in t.cables])
+        np.testing.assert_allclose(np.diff(starts[:, 1]), 0.04, atol=1e-3)  # clamps 4 cm apart
+        for a in range(3):  # no two wires touch
+            for b in range(a + 1, 3):
+                d = np.linalg.norm(t.centreline(t.cables[a])[:, None] - t.centreline(t.cables[b])[None], axis=2)
+                assert d.min() > 0.01
+        masks = t.masks("top")
+        assert {"cable0", "cable1", "cable2"} <= set(masks)
+        assert not (masks["cable0"] & masks["cable1"]).any()
+        lengths = [w["length"] for w in t.sampled["cables"]]
+        assert len(set(lengths)) == 3 and lengths[0] == t.sampled["cable_length"]
+        rgb = c.camera("top").grab().rgb
+        colours = [rgb[masks[k]].mean(axis=0) for k in t.cables]
+        assert min(np.linalg.norm(colours[0] - colours[1]), np.linalg.norm(colours[1] - colours[2])) > 40
+        assert t.inserted_depth("terminal_1") == 0.0 and not t.is_secured("terminal_1")
+    finally:
+        c.close()

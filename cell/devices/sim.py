@@ -722,14 +722,14 @@ def describe(cell: Cell) -> list[tuple[str, str]]:
                       f"{m.nflex} flex, {m.neq} equalities; seed {cell.truth.sampled.get('seed')}")]
     rows.append(("table", f"top at z = 0, colour {np.round(world.sample.table.rgb1, 2).tolist()}, "
                           f"texture {world.sample.table.texture}"))
-    c = s.cable
-    for name in world.info.cables:
+    for name, c in zip(world.info.cables, world.sample.cables):
         pts = world.cable_points(name)
         rows.append((name, f"{c.length * 1000:.0f} mm × {c.diameter * 1000:.1f} mm, {len(pts)} vertices, "
                            f"E {c.young:.2g} Pa, tip bend {c.tip_bend_deg:.1f}°, clamped at "
                            f"{np.round(pts[0], 3).tolist()}, tip at {np.round(pts[-1], 3).tolist()}"))
         if name in world.info.connectors:
-            rows.append((world.info.connectors[name], f"connector {np.round(np.asarray(c.connector.size) * 1000, 1).tolist()} mm on {name}'s tip"))
+            rows.append((world.info.connectors[name],
+                         f"connector {np.round(np.asarray(c.connector.size) * 1000, 1).tolist()} mm on {name}'s tip"))
     for t, ts in s.terminals.items():
         T = world.hole_T(t)
         rows.append((t, f"hole {ts.hole_size * 1000:.1f} mm square, {ts.hole_depth * 1000:.0f} mm deep, screw "

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from cell.sim.settings import SimSettings
+from cell.sim.settings import CableSettings, SimSettings
 
 
 @dataclass
@@ -32,13 +32,19 @@ class Lighting:
 
 @dataclass
 class SceneSample:
-    """The settings a scene is built from, after sampling, and the record of what was sampled."""
+    """The settings a scene is built from, after sampling, and the record of what was sampled.
+
+    ``settings.cable`` is the first wire (cable0); ``cables`` holds every wire of the warehouse."""
 
     settings: SimSettings
     table: TableLook
     lighting: Lighting
     camera_noise_std: float
     sampled: dict[str, Any]
+    cables: list[CableSettings]
+
+#: Colours of the further wires when cable colours are not randomised (distinct, saturated).
+PALETTE = ((0.10, 0.35, 0.90), (0.95, 0.80, 0.10), (0.10, 0.75, 0.30))
 
 
 def _uniform(rng: np.random.Generator, rng_range: tuple[float, float]) -> float:
@@ -47,23 +53,43 @@ def _uniform(rng: np.random.Generator, rng_range: tuple[float, float]) -> float:
 
 
 class CableSampler:
-    """Cable length, diameter, stiffness, rest-shape curvature, tip bend and colour."""
+    """Cable length, diameter, stiffness, rest-shape curvature, tip bend and colour, per wire.
 
-    def sample(self, s: SimSettings, rng: np.random.Generator, out: dict[str, Any]) -> SimSettings:
+    Further wires (``cable_count`` > 1) share the first wire's curvature, so their arcs run parallel and never
+    overlap at the start; everything else is drawn per wire."""
+
+    KEYS = (("cable_length", "length"), ("cable_diameter", "diameter"), ("cable_young", "young"),
+            ("cable_curvature", "curvature"), ("tip_bend_deg", "tip_bend_deg"))
+
+    def sample_one(self, s: SimSettings, rng: np.random.Generator, index: int, first: CableSettings | None):
         r = s.randomize
         cable = s.cable.model_copy()
-        for key, attr in (("cable_length", "length"), ("cable_diameter", "diameter"), ("cable_young", "young"),
-                          ("cable_curvature", "curvature"), ("tip_bend_deg", "tip_bend_deg")):
+        if index > 0 and not r.cable_rgb:
+            cable.rgb = PALETTE[(index - 1) % len(PALETTE)]
+        for key, attr in self.KEYS:
             rr = getattr(r, key)
-            if rr is not None:
+            if first is not None and attr == "curvature":
+                cable.curvature = first.curvature
+            elif rr is not None:
                 setattr(cable, attr, _uniform(rng, rr))
         if r.cable_rgb:
             hue = float(rng.uniform(0, 1))
             cable.rgb = tuple(float(c) for c in colorsys.hsv_to_rgb(hue, float(rng.uniform(0.75, 1.0)),
                                                                      float(rng.uniform(0.7, 1.0))))
-        out.update(cable_length=cable.length, cable_diameter=cable.diameter, cable_young=cable.young,
-                   cable_curvature=cable.curvature, tip_bend_deg=cable.tip_bend_deg, cable_rgb=list(cable.rgb))
-        return s.model_copy(update={"cable": cable})
+        return cable
+
+    def sample(self, s: SimSettings, rng: np.random.Generator, out: dict[str, Any]) -> list[CableSettings]:
+        cables: list[CableSettings] = []
+        for i in range(s.cable_count):
+            cables.append(self.sample_one(s, rng, i, cables[0] if cables else None))
+        c0 = cables[0]
+        out.update(cable_length=c0.length, cable_diameter=c0.diameter, cable_young=c0.young,
+                   cable_curvature=c0.curvature, tip_bend_deg=c0.tip_bend_deg, cable_rgb=list(c0.rgb))
+        if len(cables) > 1:
+            out["cables"] = [{"length": c.length, "diameter": c.diameter, "young": c.young,
+                              "curvature": c.curvature, "tip_bend_deg": c.tip_bend_deg, "rgb": list(c.rgb)}
+                             for c in cables]
+        return cables
 
 
 class TableSampler:
@@ -109,8 +135,10 @@ class CameraNoiseSampler:
 def sample_scene(settings: SimSettings, rng: np.random.Generator, seed: int | None = None) -> SceneSample:
     """Draw every randomised value of the scene from ``rng`` (in a fixed order)."""
     sampled: dict[str, Any] = {} if seed is None else {"seed": int(seed)}
-    resolved = CableSampler().sample(settings, rng, sampled)
+    cables = CableSampler().sample(settings, rng, sampled)
+    resolved = settings.model_copy(update={"cable": cables[0]})
     table = TableSampler().sample(resolved, rng, sampled)
     lighting = LightingSampler().sample(resolved, rng, sampled)
     noise = CameraNoiseSampler().sample(resolved, rng, sampled)
-    return SceneSample(settings=resolved, table=table, lighting=lighting, camera_noise_std=noise, sampled=sampled)
+    return SceneSample(settings=resolved, table=table, lighting=lighting, camera_noise_std=noise, sampled=sampled,
+                       cables=cables)

@@ -11,13 +11,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cell.geometry import pose_to_T
+from cell.geometry import make_T, pose_to_T
 from cell.sim.parts import Fragment, cable as cable_part, cameras, gripper, table, terminal
 from cell.sim.randomize import SceneSample
 from cell.sim.settings import SimCameraOptions
 
-CABLE = "cable0"
-CONNECTOR = "connector0"
 SECURE_VERTICES = 6  # tip vertices that `secure` may clamp
 
 
@@ -56,27 +54,33 @@ def build_mjcf(sample: SceneSample, frames: dict[str, np.ndarray], T_base_tcp0: 
             parts.append(Fragment(worldbody=[cameras.camera_xml(name, T, opt.fovy)]))
     parts.append(gripper.gripper(T_base_tcp0, gripper_width, hand_children))
 
-    points = cable_part.rest_shape(s.cable, frames["warehouse"])
-    parts.append(cable_part.cable(CABLE, s.cable, points))
-    info = SceneInfo(cables=[CABLE], rest_shapes={CABLE: points}, terminals=list(s.terminals), cameras=camera_opts)
-    if s.cable.connector is not None:
-        c = s.cable.connector
-        parts.append(cable_part.connector(CONNECTOR, CABLE, points, c.size, c.mass, c.rgba))
-        info.connectors[CABLE] = CONNECTOR
+    info = SceneInfo(cables=[], rest_shapes={}, terminals=list(s.terminals), cameras=camera_opts)
+    for i, cs in enumerate(sample.cables):
+        name = f"cable{i}"
+        T_wh = frames["warehouse"] @ make_T(t=(0.0, i * s.cable_spacing, 0.0))  # clamps side by side
+        points = cable_part.rest_shape(cs, T_wh)
+        parts.append(cable_part.cable(name, cs, points))
+        info.cables.append(name)
+        info.rest_shapes[name] = points
+        if cs.connector is not None:
+            c = cs.connector
+            parts.append(cable_part.connector(f"connector{i}", name, points, c.size, c.mass, c.rgba))
+            info.connectors[name] = f"connector{i}"
 
-    n = len(points)
     for tname, t in s.terminals.items():
         parts.append(terminal.terminal(tname, t, frames[f"hole_{tname}"], f"frames.hole_{tname}"))
-        eqs = []
         # constraint forces scale with the tiny mass of a flex vertex: only an impedance near 1 makes the
         # screw clamp stiff (≈1e5 N/m) instead of a soft spring of ~100 N/m
-        for k in range(SECURE_VERTICES):
-            eq = f"secure_{tname}_{CABLE}_{k}"
-            eqs.append(eq)
-            parts.append(Fragment(equality=[
-                f'<connect name="{eq}" body1="{CABLE}_{n - 1 - k}" body2="{terminal.body_name(tname)}" '
-                'anchor="0 0 0" active="false" solref="0.004 1" solimp="0.9999 0.9999 0.001"/>']))
-        info.secure_eqs[(tname, CABLE)] = eqs
+        for name in info.cables:
+            n = len(info.rest_shapes[name])
+            eqs = []
+            for k in range(SECURE_VERTICES):
+                eq = f"secure_{tname}_{name}_{k}"
+                eqs.append(eq)
+                parts.append(Fragment(equality=[
+                    f'<connect name="{eq}" body1="{name}_{n - 1 - k}" body2="{terminal.body_name(tname)}" '
+                    'anchor="0 0 0" active="false" solref="0.004 1" solimp="0.9999 0.9999 0.001"/>']))
+            info.secure_eqs[(tname, name)] = eqs
 
     off_w = max([o.width for o in camera_opts.values()] + [640])
     off_h = max([o.height for o in camera_opts.values()] + [480])

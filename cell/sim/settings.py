@@ -92,6 +92,8 @@ class SimSettings(_Strict):
     light_intensity: float = Field(0.7, gt=0)
     camera_noise_std: float = Field(0.0, ge=0, description="grey levels")
     cable: CableSettings = Field(default_factory=CableSettings)
+    cable_count: int = Field(1, ge=1, le=4, description="wires in the warehouse, side by side (cable0, cable1, …)")
+    cable_spacing: float = Field(0.04, gt=0.005, description="m between neighbouring clamps, along warehouse y")
     terminals: dict[str, TerminalSettings] = Field(default_factory=lambda: {"terminal_1": TerminalSettings()})
     randomize: RandomizeSettings = Field(default_factory=RandomizeSettings)
     render: RenderSettings = Field(default_factory=RenderSettings)

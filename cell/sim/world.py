@@ -212,16 +212,18 @@ class World:
         return local, inside
 
     def inserted_depth(self, terminal: str, cable: str | None = None) -> float:
-        """How deep the cable's tip is inside the hole (m, along the hole axis); 0 when it is not in it."""
-        pts = self.cable_points(cable or self.info.cables[0])
-        local, inside = self._in_hole(terminal, pts[-1:])
+        """How deep a cable's tip is inside the hole (m, along the hole axis); 0 when it is not in it.
+        With no cable named, the deepest of all."""
+        if cable is None:
+            return max(self.inserted_depth(terminal, c) for c in self.info.cables)
+        local, inside = self._in_hole(terminal, self.cable_points(cable)[-1:])
         return float(local[0, 2]) if inside[0] else 0.0
 
     def secure(self, terminal: str, cable: str | None = None) -> bool:
-        """Tighten the screw: clamp the cable's vertices inside the hole if its tip is deep enough.
-
-        Returns whether the wire is now clamped."""
-        cable = cable or self.info.cables[0]
+        """Tighten the screw: clamp the cable's vertices inside the hole if its tip is deep enough (with no cable
+        named, the one deepest in the hole). Returns whether a wire is now clamped."""
+        if cable is None:
+            cable = max(self.info.cables, key=lambda c: self.inserted_depth(terminal, c))
         depth = self.inserted_depth(terminal, cable)
         if depth < self.sample.settings.terminals[terminal].secure_depth:
             return False
@@ -240,13 +242,15 @@ class World:
         return clamped > 0
 
     def release(self, terminal: str, cable: str | None = None) -> None:
-        cable = cable or self.info.cables[0]
-        for eq in self.info.secure_eqs[(terminal, cable)]:
-            self.data.eq_active[self.model.equality(eq).id] = 0
+        for c in [cable] if cable else self.info.cables:
+            for eq in self.info.secure_eqs[(terminal, c)]:
+                self.data.eq_active[self.model.equality(eq).id] = 0
 
     def is_secured(self, terminal: str, cable: str | None = None) -> bool:
-        cable = cable or self.info.cables[0]
-        return any(self.data.eq_active[self.model.equality(eq).id] for eq in self.info.secure_eqs[(terminal, cable)])
+        """Whether the screw clamps the cable (with no cable named: any cable)."""
+        return any(self.data.eq_active[self.model.equality(eq).id]
+                   for c in ([cable] if cable else self.info.cables)
+                   for eq in self.info.secure_eqs[(terminal, c)])
 
     # --- rendering ----------------------------------------------------------------------------
     def renderer(self, width: int, height: int) -> mujoco.Renderer:
