@@ -61,6 +61,21 @@ async def test_labels_are_stored_beside_the_outcome_and_stats_count_either(tmp_p
         assert [(l["outcome"], l["cause"]) for l in labels] == [("failure", None), (None, "wire_not_secured")]
         assert str(runs.get_row_at(1)[4]) == "wire_not_secured"
 
+        # an attempt's outcome: focus the attempts table, highlight the second (the wait), mark it wrong
+        attempts = history.query_one("#detail-attempts", DataTable)
+        attempts.focus()
+        attempts.move_cursor(row=1)
+        await pilot.pause()
+        await pilot.press("w")
+        await pilot.pause()
+        wait_attempt = run_detail(app.reader, first)["attempts"][1]
+        assert wait_attempt["skill"] == "wait"
+        [attempt_label] = [l for l in run_detail(app.reader, first)["labels"] if l["attempt"] is not None]
+        assert (attempt_label["attempt"], attempt_label["outcome"]) == (wait_attempt["id"], "failure")
+        assert str(attempts.get_row_at(1)[2]) == "failure ✎ (was success)"
+        assert str(attempts.get_row_at(0)[2]) == "success"  # the capture attempt is untouched
+        assert len([l for l in run_detail(app.reader, first)["labels"] if l["attempt"] is None]) == 2
+
         # filters: outcome after labels, dates
         history.query_one("#f-outcome", Select).value = "failure"
         await pilot.pause()
@@ -91,4 +106,8 @@ async def test_labels_are_stored_beside_the_outcome_and_stats_count_either(tmp_p
         assert causes.row_count == 0 and [(k, n) for _, k, n in bars.days] == [(2, 2)]
         assert "as recorded" in stats.query_one("#stats-mode", Static).render().plain
         by_skill = stats.query_one("#by-skill", DataTable)
-        assert sorted(cells(by_skill, 1)) == ["capture", "wait"]
+        assert {r[1]: r[2] for r in map(by_skill.get_row_at, range(by_skill.row_count))} == \
+            {"capture": "2/2", "wait": "2/2"}  # recorded
+        await pilot.press("l")
+        assert {r[1]: r[2] for r in map(by_skill.get_row_at, range(by_skill.row_count))} == \
+            {"capture": "2/2", "wait": "1/2"}  # the attempt label counts

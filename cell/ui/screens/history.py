@@ -1,6 +1,6 @@
 """History: the runs table filtered by recipe, outcome and date; the highlighted run's attempts (causes,
 measurements) and artifacts; operator labels — w marks the outcome wrong (success ⇄ failure), a annotates
-the cause. A label is a separate row in the log's ``labels`` table beside the original outcome
+the cause, of the run or, when the attempts table has focus, of the highlighted attempt. A label is a separate row in the log's ``labels`` table beside the original outcome
 (`Store.add_label`); the table shows the outcome after labels with ✎ and what was recorded."""
 
 from __future__ import annotations
@@ -26,14 +26,14 @@ class AnnotateScreen(ModalScreen[tuple[str, str] | None]):
 
     BINDINGS = [Binding("escape", "cancel", "Cancel")]
 
-    def __init__(self, run_id: int, cause: str | None) -> None:
+    def __init__(self, what: str, cause: str | None) -> None:
         super().__init__()
-        self.run_id = run_id
+        self.what = what  # "run 12" or "attempt 3 (grasp)"
         self.cause = cause
 
     def compose(self) -> ComposeResult:
         with Vertical(id="annotate-box"):
-            yield Label(f"Annotate the cause of run {self.run_id}", classes="pane-title")
+            yield Label(f"Annotate the cause of {self.what}", classes="pane-title")
             yield Input(value=self.cause or "", placeholder="cause, e.g. grasp_missed", id="annotate-cause")
             yield Input(placeholder="note (optional)", id="annotate-note")
             with Horizontal(id="annotate-buttons"):
@@ -71,6 +71,16 @@ def _parse_day(text: str, what: str) -> str | None:
         raise ValueError(f"{what}: {text!r} is not a date; write YYYY-MM-DD") from None
 
 
+def _after_labels(attempt: dict, labels: list[dict]) -> dict:
+    """An attempt's outcome and cause after its newest labels (as the ``attempt_outcomes`` view counts them)."""
+    outcome, cause = attempt["outcome"], attempt["cause"]
+    for label in labels:  # oldest first: the newest wins
+        outcome = label["outcome"] or outcome
+        cause = label["cause"] or cause
+    return {"id": attempt["id"], "seq": attempt["seq"], "skill": attempt["skill"], "outcome": outcome,
+            "cause": cause, "recorded_outcome": attempt["outcome"], "labelled": bool(labels)}
+
+
 class HistoryScreen(Screen):
     """Browse finished runs and correct their outcomes."""
 
@@ -84,6 +94,7 @@ class HistoryScreen(Screen):
         super().__init__()
         self.rows: list[dict] = []
         self.run_id: int | None = None
+        self.attempts: list[dict] = []  # the shown run's attempts, after labels
 
     def compose(self) -> ComposeResult:
         yield TitleBar("History")
@@ -207,10 +218,15 @@ class HistoryScreen(Screen):
         self.query_one("#run-summary", Static).update(text)
         table = self.query_one("#detail-attempts", DataTable)
         table.clear()
+        self.attempts = []
         for a in d["attempts"]:
+            final = _after_labels(a, [lb for lb in d["labels"] if lb["attempt"] == a["id"]])
+            self.attempts.append(final)
             label = a["node_path"].split("/")[-1]
             skill = label if label == a["skill"] else f"{label} ({a['skill']})"
-            table.add_row(str(a["seq"]), skill, outcome_text(a["outcome"]), a["cause"] or "",
+            table.add_row(str(a["seq"]), skill,
+                          outcome_text(final["outcome"], labelled=final["labelled"], recorded=a["outcome"]),
+                          final["cause"] or "",
                           "-" if a["duration_s"] is None else f"{a['duration_s']:.2f}",
                           measurements_text(a["measurements"], limit=6), key=str(a["id"]))
         arts = Text("artifacts\n", style="bold")
@@ -230,39 +246,66 @@ class HistoryScreen(Screen):
         return next((r for r in self.rows if r["id"] == self.run_id), None)
 
     # --- labels ------------------------------------------------------------------------------------
-    def action_mark_wrong(self) -> None:
-        """The outcome is wrong: label the run with the opposite outcome (success ⇄ failure)."""
+    def _target(self) -> tuple[str, dict] | None:
+        """What a label applies to: the highlighted attempt when the attempts table has focus, else the run."""
+        attempts = self.query_one("#detail-attempts", DataTable)
+        if self.focused is attempts and self.attempts and 0 <= attempts.cursor_row < len(self.attempts):
+            return "attempt", self.attempts[attempts.cursor_row]
         row = self._row()
         if row is None:
             self.notify("no run selected", severity="warning")
+            return None
+        return "run", row
+
+    def _label(self, kind: str, target: dict, **label) -> int:
+        if kind == "attempt":
+            return self.app.reader.add_label(attempt=target["id"], **label)
+        return self.app.reader.add_label(run=target["id"], **label)
+
+    def action_mark_wrong(self) -> None:
+        """The outcome is wrong: label the run (or the focused attempt) with the opposite outcome."""
+        found = self._target()
+        if found is None:
             return
-        if row["outcome"] not in ("success", "failure"):
-            self.notify(f"run {row['id']} ended {row['outcome']}: only a success or a failure can be relabelled",
+        kind, target = found
+        what = f"run {target['id']}" if kind == "run" else f"attempt {target['seq']} ({target['skill']})"
+        if target["outcome"] not in ("success", "failure"):
+            self.notify(f"{what} ended {target['outcome']}: only a success or a failure can be relabelled",
                         severity="warning")
             return
-        new = "failure" if row["outcome"] == "success" else "success"
-        label_id = self.app.reader.add_label(run=row["id"], outcome=new,
-                                             note=f"operator: the recorded {row['outcome']} was wrong")
-        self.notify(f"run {row['id']}: labelled {new} (the recorded {row['recorded_outcome']} is kept)")
-        self.reload()
-        self.post_message(LabelSaved(row["id"], label_id))
+        new = "failure" if target["outcome"] == "success" else "success"
+        label_id = self._label(kind, target, outcome=new,
+                               note=f"operator: the recorded {target['outcome']} was wrong")
+        self.notify(f"{what}: labelled {new} (the recorded {target['recorded_outcome']} is kept)")
+        self._labelled(label_id)
 
     def action_annotate(self) -> None:
-        row = self._row()
-        if row is None:
-            self.notify("no run selected", severity="warning")
+        """Annotate the cause of the run (or of the focused attempt)."""
+        found = self._target()
+        if found is None:
             return
+        kind, target = found
+        what = f"run {target['id']}" if kind == "run" else f"attempt {target['seq']} ({target['skill']})"
+        cause = target["failure_cause"] if kind == "run" else target["cause"]
 
         def done(result: tuple[str, str] | None) -> None:
             if result is None:
                 return
-            cause, note = result
-            label_id = self.app.reader.add_label(run=row["id"], cause=cause, note=note)
-            self.notify(f"run {row['id']}: cause labelled {cause}")
-            self.reload()
-            self.post_message(LabelSaved(row["id"], label_id))
+            label_id = self._label(kind, target, cause=result[0], note=result[1])
+            self.notify(f"{what}: cause labelled {result[0]}")
+            self._labelled(label_id)
 
-        self.app.push_screen(AnnotateScreen(row["id"], row["failure_cause"]), done)
+        self.app.push_screen(AnnotateScreen(what, cause), done)
+
+    def _labelled(self, label_id: int) -> None:
+        run_id = self.run_id
+        focused = self.focused
+        self.reload()
+        if run_id is not None:
+            self.show_run(run_id)
+            if focused is not None:
+                focused.focus()
+        self.post_message(LabelSaved(run_id, label_id))
 
     def action_reload(self) -> None:
         self.reload()
