@@ -302,7 +302,7 @@ def test_connect_with_nothing_listening_fails_fast():
     t0 = time.monotonic()
     with pytest.raises(DeviceError, match="cannot connect to the UR controller at 127.0.0.254"):
         r.connect()
-    assert time.monotonic() - t0 < 3.0
+    assert time.monotonic() - t0 < 4.0  # refused at once; the rest is starting the driver process
 
 
 def test_config_errors_name_the_file_and_key(tmp_path):

@@ -69,9 +69,11 @@ def _ports_free(host: str) -> bool:
 
 def start_fake(host: str | None = None, extra_args: list[str] | None = None, timeout: float = 20.0,
                rng: random.Random | None = None) -> FakeURProcess:
-    """Start a fake on ``host`` or on a free loopback alias 127.0.0.N (N in 2..254); wait until it is ready."""
+    """Start a fake on ``host`` or on a free loopback alias 127.0.0.N; wait until it is ready.
+
+    N is drawn from 2..159: tests keep 160..254 for listeners of their own (silent ports, nothing listening)."""
     rng = rng or random.Random()
-    tries = [host] if host else [f"127.0.0.{rng.randint(2, 254)}" for _ in range(20)]
+    tries = [host] if host else [f"127.0.0.{rng.randint(2, 159)}" for _ in range(20)]
     last = ""
     for h in tries:
         if host is None and not _ports_free(h):
