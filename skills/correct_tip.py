@@ -13,7 +13,7 @@ the side camera's x–z slope; α and β are the angles of eq. 6, R_z(α) R_y(β
 What `insert` then uses (`skills.keys.TIP_CORRECTION`): the tip position (with ``position``; otherwise the
 nominal tip, ``distance_from_tip`` straight ahead along x_g) and the tip direction (with ``orientation``;
 otherwise x_g). The measured values are recorded either way, so a run without correction still shows what
-the correction would have been.
+the correction would have been (a tip it cannot see then fails nothing: the nominal tip is used).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from cell.errors import ConfigError
 from cell.geometry import pose_to_T
 from perception.triangulate import project_points
 from skills import keys
-from skills._dlo import (TipInGripper, bb_get, blackboard, correction_angles, image_tip, perceive, pick_by_colour,
+from skills._dlo import (TipInGripper, bb_get, blackboard, correction_angles, image_tip, perceive,
                          pixel_ray, ray_plane, to_gripper)
 from skills.base import Skill
 from skills.registry import register
@@ -65,15 +65,13 @@ class CorrectTip(Skill):
 
     def __init__(self, params=None, name=None):
         super().__init__(params, name)
-        self.bb = blackboard(self, read=(keys.GRASP, keys.CABLE), write=(keys.TIP_CORRECTION,))
+        self.bb = blackboard(self, read=(keys.GRASP,), write=(keys.TIP_CORRECTION,))
 
     def run(self):
         p = self.params
         grasp = bb_get(self.bb, keys.GRASP)
         if grasp is None:
             self.fail("no_grasp", "nothing grasped: run grasp before correct_tip")
-        model = bb_get(self.bb, keys.CABLE)
-        colour = getattr(model, "colour", None)
         try:
             gcam, scam = self.cell.camera(p.gripper_camera), self.cell.camera(p.side_camera)
             target = self.cell.pose(p.pose)
@@ -85,49 +83,60 @@ class CorrectTip(Skill):
         T_bg = pose_to_T(self.cell.robot.tcp_pose())
         fg, fs = gcam.grab(), scam.grab()
         t0 = time.perf_counter()
-        found = {}
-        for name, frame, toward, window in (("gripper", fg, (0.0, -1.0), p.tip_window_m),
-                                            ("side", fs, (-1.0, 0.0), p.side_window_m)):
-            res = perceive(frame.rgb, p.method)
-            if not res.ok or not res.instances:
-                self._save(fg, fs, found)
-                self.fail("tip_not_found", f"{name} camera: {res.reason or 'no wire in view'}")
-            instances = res.instances
-            if colour is not None:
-                instances = [i for i in instances
-                             if pick_by_colour([i], frame.rgb, colour, 0.2) is not None] or instances
-            window_px = self._px_per_m(frame, T_bg) * window
-            # where the grasp-time model puts the tip, as a pixel of this camera
-            expected = project_points((T_bg @ np.r_[grasp["tip_g"], 1.0])[None, :3], frame.K, frame.T_base_cam)[0]
-            tip = image_tip(instances, toward, window_px, near_px=expected,
-                            near_radius_px=p.search_radius_m * self._px_per_m(frame, T_bg), mask=res.mask)
-            if tip is None:
-                self._save(fg, fs, found)
-                self.fail("tip_not_found", f"{name} camera: no wire tip")
-            found[name] = tip
+        tip_g, x_pair, found, why = self._measure_tip(T_bg, fg, fs, grasp)
         perception_ms = 1000 * (time.perf_counter() - t0)
-        tip_g, x_pair = self._estimate(T_bg, fg, found["gripper"], fs, found["side"])
-        if tip_g is None:
-            self._save(fg, fs, found)
-            self.fail("tip_not_found", "the two cameras' tip rays do not meet the wire's plane")
-        alpha, beta = correction_angles(tip_g.direction)
-        if max(abs(alpha), abs(beta)) > np.radians(p.max_angle_deg):
-            self._save(fg, fs, found)
-            self.fail("tip_not_found", f"implausible tip direction (α {np.degrees(alpha):.0f}°, β "
-                                       f"{np.degrees(beta):.0f}°): the tip was likely misdetected")
+        self._save(fg, fs, found)
         nominal = TipInGripper(position=np.array([grasp["distance_from_tip"], 0.0, 0.0]),
                                direction=np.array([1.0, 0.0, 0.0]))
+        self.measure(applied_position=p.position, applied_orientation=p.orientation,
+                     perception_ms=round(perception_ms, 1), tip_found=tip_g is not None)
+        if tip_g is None:
+            if p.position or p.orientation:
+                self.fail("tip_not_found", why)
+            # nothing of the correction is applied: a tip not seen is only recorded
+            self.bb.set(keys.TIP_CORRECTION, {"tip_g": nominal, "measured": None, "alpha": 0.0, "beta": 0.0,
+                                              "position": False, "orientation": False})
+            self.feedback(f"tip not measured ({why}); the nominal tip is used")
+            return
+        alpha, beta = correction_angles(tip_g.direction)
         used = TipInGripper(position=tip_g.position if p.position else nominal.position,
                             direction=tip_g.direction if p.orientation else nominal.direction)
         dx, dy, dz = tip_g.position
         self.measure(dx=dx, dy=dy, dz=dz, alpha_deg=float(np.degrees(alpha)), beta_deg=float(np.degrees(beta)),
                      tip_g=tip_g.position, direction_g=tip_g.direction,
                      tip_base=(T_bg @ np.r_[tip_g.position, 1.0])[:3], direction_base=T_bg[:3, :3] @ tip_g.direction,
-                     x_disagreement_mm=1000 * abs(x_pair[0] - x_pair[1]), applied_position=p.position,
-                     applied_orientation=p.orientation, perception_ms=round(perception_ms, 1))
-        self._save(fg, fs, found)
+                     x_disagreement_mm=1000 * abs(x_pair[0] - x_pair[1]))
         self.bb.set(keys.TIP_CORRECTION, {"tip_g": used, "measured": tip_g, "alpha": alpha, "beta": beta,
                                           "position": p.position, "orientation": p.orientation})
+
+    def _measure_tip(self, T_bg, fg, fs, grasp):
+        """(TipInGripper, x pair, found tips per camera, None) or (None, None, found, why it failed)."""
+        p = self.params
+        found = {}
+        for name, frame, toward, window in (("gripper", fg, (0.0, -1.0), p.tip_window_m),
+                                            ("side", fs, (-1.0, 0.0), p.side_window_m)):
+            res = perceive(frame.rgb, p.method)
+            if not res.ok or not res.instances:
+                return None, None, found, f"{name} camera: {res.reason or 'no wire in view'}"
+            # no colour filter here: where a finger occludes the wire, the tip's piece may be joined to the
+            # finger's edge in one instance; being near the expected tip is what selects it
+            px_per_m = self._px_per_m(frame, T_bg)
+            # where the grasp-time model puts the tip, as a pixel of this camera
+            expected = project_points((T_bg @ np.r_[grasp["tip_g"], 1.0])[None, :3], frame.K, frame.T_base_cam)[0]
+            tip = image_tip(res.instances, toward, px_per_m * window, near_px=expected,
+                            near_radius_px=p.search_radius_m * px_per_m, mask=res.mask)
+            if tip is None:
+                return None, None, found, f"{name} camera: no wire tip within {p.search_radius_m * 1000:g} mm " \
+                                          "of where the grasp left it"
+            found[name] = tip
+        tip_g, x_pair = self._estimate(T_bg, fg, found["gripper"], fs, found["side"])
+        if tip_g is None:
+            return None, None, found, "the two cameras' tip rays do not meet the wire's plane"
+        alpha, beta = correction_angles(tip_g.direction)
+        if max(abs(alpha), abs(beta)) > np.radians(p.max_angle_deg):
+            return None, None, found, (f"implausible tip direction (α {np.degrees(alpha):.0f}°, β "
+                                       f"{np.degrees(beta):.0f}°): the tip was likely misdetected")
+        return tip_g, x_pair, found, None
 
     @staticmethod
     def _px_per_m(frame, T_bg) -> float:

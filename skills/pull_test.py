@@ -3,8 +3,9 @@
 The fingers squeeze harder, the wrist sensor is zeroed, and the gripper backs off along the hole axis by
 ``distance`` at ``speed`` while the force along the axis (positive = the wire pulls the gripper back towards
 the hole) is logged each tick. A held wire resists: the force rises past ``force_threshold`` and the pull
-stops there (so a stiff clamp never reaches the protective-stop force). A wire that is not held slides out
-with no more than friction. The trace is kept as artifacts: CSV (t s, Fx, Fy, Fz, F_axis N) and a PNG plot.
+stops there (so a stiff clamp never reaches the protective-stop force); then the gripper eases back to
+where the pull began, so the wire is not left under tension when the fingers open. A wire that is not held
+slides out with no more than friction. The trace is kept as artifacts: CSV (t s, Fx, Fy, Fz, F_axis N) and a PNG plot.
 """
 
 from __future__ import annotations
@@ -74,6 +75,8 @@ class PullTest(Skill):
             yield
         yield from self.wait_until(robot.motion_done, 2.0)
         pulled = float((start[:3, 3] - robot.tcp_pose()[:3]) @ axis)
+        # ease off: back to where the pull started, so the wire is not left under tension for the release
+        yield from self.move_and_wait(T_to_pose(start), p.speed, 0.5)
         data = np.array(trace)
         max_force = float(data[:, 4].max()) if len(data) else 0.0
         self.measure(max_force_n=max_force, pulled_m=pulled, samples=len(data), threshold_n=p.force_threshold)

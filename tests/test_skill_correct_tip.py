@@ -8,7 +8,7 @@ import pytest
 from py_trees.common import Status
 
 from skills import keys
-from tests.dlo_sim import open_cell, run_skill, scan_and_grasp
+from dlo_sim import open_cell, run_skill, scan_and_grasp
 
 
 @pytest.fixture
@@ -62,3 +62,12 @@ def test_side_camera_not_seeing_the_tip_is_tip_not_found(cell):
 def test_nothing_grasped_is_no_grasp(cell):
     status, rec = run_skill(cell, "correct_tip")
     assert status == Status.FAILURE and rec.cause == "no_grasp"
+
+
+def test_without_correction_an_unseen_tip_is_only_recorded(cell):
+    scan_and_grasp(cell)
+    status, rec = run_skill(cell, "correct_tip", {"pose": "home", "position": False, "orientation": False})
+    assert status == Status.SUCCESS, rec.message
+    assert rec.measurements["tip_found"] is False
+    corr = py_trees.blackboard.Blackboard.storage[keys.TIP_CORRECTION]
+    np.testing.assert_allclose(corr["tip_g"].position, [0.03, 0.0, 0.0])

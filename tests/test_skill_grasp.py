@@ -8,7 +8,7 @@ import pytest
 from py_trees.common import Status
 
 from skills import keys
-from tests.dlo_sim import open_cell, run_skill, scan
+from dlo_sim import open_cell, run_skill, scan
 
 
 @pytest.fixture

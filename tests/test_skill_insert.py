@@ -5,7 +5,7 @@ reports as insertion_blocked; no grasp / an unknown hole are named."""
 import pytest
 from py_trees.common import Status
 
-from tests.dlo_sim import SEED, open_cell, run_skill, through_correction
+from dlo_sim import SEED, open_cell, run_skill, through_correction
 
 HOLE_4MM_OFF = [0.36, -0.096, 0.03, 2.221441, 0.0, 2.221441]  # hole_terminal_1 shifted 4 mm along base y
 

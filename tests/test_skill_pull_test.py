@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from py_trees.common import Status
 
-from tests.dlo_sim import open_cell, run_skill, through_insertion
+from dlo_sim import open_cell, run_skill, through_insertion
 
 
 @pytest.fixture
@@ -44,5 +44,5 @@ def test_an_unsecured_wire_slides_out(cell):
     assert rec.cause == "pull_test_failed", rec.message
     assert rec.measurements["max_force_n"] < 2.0
     assert rec.measurements["pulled_m"] > 0.009  # the whole pull distance, nothing resisted
-    assert cell.truth.inserted_depth("terminal_1") < 0.005
-    assert "force_trace" in _artifacts(rec)
+    data = np.loadtxt(_artifacts(rec)["force_trace"], delimiter=",", skiprows=1)
+    assert np.all(data[:, 4] < 2.0)

@@ -2,7 +2,7 @@
 
 from py_trees.common import Status
 
-from tests.dlo_sim import open_cell, run_skill, scan_and_grasp
+from dlo_sim import open_cell, run_skill, scan_and_grasp
 
 
 def test_release_lets_the_wire_go():

@@ -3,7 +3,7 @@
 import numpy as np
 from py_trees.common import Status
 
-from tests.dlo_sim import open_cell, run_skill
+from dlo_sim import open_cell, run_skill
 
 
 def test_retreat_lifts_then_goes_to_the_pose():

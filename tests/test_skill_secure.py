@@ -5,7 +5,7 @@ import pytest
 from py_trees.common import Status
 
 from cell.devices.base import Operator
-from tests.dlo_sim import open_cell, run_skill, through_insertion
+from dlo_sim import open_cell, run_skill, through_insertion
 
 
 class DecliningOperator(Operator):
