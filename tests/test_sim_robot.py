@@ -204,3 +204,19 @@ def test_blocking_move_advances_the_clock_and_a_stopped_path_can_be_resumed(cell
     run_until(cell, r.motion_done)
     cell.clock.advance(0.2)
     assert pose_error(r.tcp_pose(), [0.35, 0.1, 0.25, *DOWN])[0] < 5e-4
+
+
+def test_driving_the_fingers_into_the_terminal_block_trips_a_protective_stop(cell):
+    r, g = cell.robot, cell.gripper
+    hole = cell.frame("hole_terminal_1")
+    top = hole[2, 3] + 0.0025 + 0.008  # block top: hole half-size + wall above the hole centre
+    g.close()
+    above_block = np.r_[hole[:3, 3] + [0.01, 0, 0.08], DOWN]
+    r.move_l(above_block, 0.3, 1.5)
+    run_until(cell, lambda: r.motion_done() and g.motion_done())
+    r.zero_ft_sensor()
+    r.move_l(above_block - [0, 0, 0.08, 0, 0, 0], 0.05, 1.0)  # fingertips 1.3 cm into the block
+    run_until(cell, lambda: r.protective_stopped() or r.motion_done())
+    assert r.protective_stopped()
+    assert r.tcp_force()[2] > 50  # the block pushes the tool up
+    assert r.tcp_pose()[2] + 0.003 > top - 0.002  # the fingertips stopped on the block's top

@@ -23,7 +23,7 @@ import mujoco  # noqa: E402
 
 from cell.errors import ConfigError, DeviceError  # noqa: E402
 from cell.sim.parts import quat_wxyz  # noqa: E402
-from cell.sim.parts.gripper import FINGER_GEOMS, PREFIX as GRIPPER  # noqa: E402
+from cell.sim.parts.gripper import FINGER_GEOMS, HAND_GEOMS, PREFIX as GRIPPER  # noqa: E402
 from cell.sim.parts.terminal import body_name as terminal_body  # noqa: E402
 from cell.sim.randomize import SceneSample  # noqa: E402
 from cell.sim.scene import SceneInfo  # noqa: E402
@@ -51,7 +51,7 @@ class World:
         self.hand_body = m.body(GRIPPER + "hand").id
         self.mocap = int(m.body_mocapid[m.body(GRIPPER + "target").id])
         self.finger_geoms = {m.geom(g).id for g in FINGER_GEOMS}
-        self._finger_list = np.array(sorted(self.finger_geoms))
+        self._hand_list = np.array(sorted(m.geom(g).id for g in HAND_GEOMS))
         self.finger_qadr = int(m.jnt_qposadr[m.joint(GRIPPER + "jl").id])
         self.finger_dof = int(m.jnt_dofadr[m.joint(GRIPPER + "jl").id])
         self.gripper_act = m.actuator(GRIPPER + "act").id
@@ -131,22 +131,22 @@ class World:
         frame = self.data.contact[i].frame.reshape(3, 3)
         return frame.T @ f6[:3]  # force on geom2 (the normal points from geom1 to geom2)
 
-    def _finger_contact_ids(self) -> tuple[np.ndarray, np.ndarray]:
-        """Indices of contacts that touch a finger, and +1/−1: whether the finger is geom2 (force on it is +F)."""
+    def _hand_contact_ids(self) -> tuple[np.ndarray, np.ndarray]:
+        """Indices of contacts that touch the hand (fingers, palm), and +1/−1: whether the hand's geom is geom2
+        (the force on it is then +F)."""
         d = self.data
         if d.ncon == 0:
             return np.zeros(0, int), np.zeros(0)
         geoms = d.contact.geom[: d.ncon]
-        a, b = self._finger_list
-        as2 = (geoms[:, 1] == a) | (geoms[:, 1] == b)
-        idx = np.flatnonzero(as2 | (geoms[:, 0] == a) | (geoms[:, 0] == b))
+        as2 = np.isin(geoms[:, 1], self._hand_list)
+        idx = np.flatnonzero(as2 | np.isin(geoms[:, 0], self._hand_list))
         return idx, np.where(as2[idx], 1.0, -1.0)
 
     def hand_wrench(self, point: np.ndarray) -> np.ndarray:
-        """External wrench on the gripper's fingers [Fx, Fy, Fz, Tx, Ty, Tz] (N, N·m, base frame), torque about
-        ``point``. Summed from contacts — the stock force sensor does not see flex contacts."""
+        """External wrench on the gripper (fingers, palm) [Fx, Fy, Fz, Tx, Ty, Tz] (N, N·m, base frame), torque
+        about ``point``. Summed from contacts — the stock force sensor does not see flex contacts."""
         w = np.zeros(6)
-        idx, sign = self._finger_contact_ids()
+        idx, sign = self._hand_contact_ids()
         if len(idx) == 0:
             return w
         m, d = self.model, self.data

@@ -19,6 +19,10 @@ PREFIX = "gripper_"
 KP = 1000.0  # N/m of the finger position actuator
 FLANGE_DEPTH = 0.15  # m from the flange to the TCP, as the default tcp_offset
 FINGER_GEOMS = (PREFIX + "pad_l", PREFIX + "pad_r")
+#: Geoms whose contacts the wrist feels (fingers, palm, coupling).
+HAND_GEOMS = (*FINGER_GEOMS, PREFIX + "palm", PREFIX + "coupling")
+#: The palm and coupling hit the table and the blocks (not the wire: it only meets the fingers).
+BODY = 'contype="4" conaffinity="2" condim="3" solref="0.004 1" solimp="0.99 0.9999 0.0005"'
 PAD = "condim=\"4\" friction=\"1 0.005 0.0001\" solref=\"0.004 1\" solimp=\"0.99 0.9999 0.0005\""
 
 
@@ -34,9 +38,9 @@ def gripper(T_base_tcp: np.ndarray, max_width: float, children: list[str] | None
         f'<body name="{PREFIX}hand" pos="{pos}" quat="{quat}" gravcomp="1">',
         '  <freejoint name="gripper_free"/>',
         f'  <geom name="{PREFIX}palm" type="box" size="0.03 0.045 0.035" pos="0 0 -0.075" mass="0.5" '
-        'rgba="0.12 0.12 0.14 1" contype="0" conaffinity="0"/>',
+        f'rgba="0.12 0.12 0.14 1" {BODY}/>',
         f'  <geom name="{PREFIX}coupling" type="cylinder" size="0.032 0.02" pos="0 0 -0.13" mass="0.2" '
-        'rgba="0.6 0.6 0.62 1" contype="0" conaffinity="0"/>',
+        f'rgba="0.6 0.6 0.62 1" {BODY}/>',
         f'  <site name="{PREFIX}tcp" pos="0 0 0" size="0.002" rgba="1 0 0 0"/>',
         f'  <body name="{PREFIX}finger_l" gravcomp="1">',
         f'    <joint name="{PREFIX}jl" type="slide" axis="0 1 0" range="0 {half:.6f}" damping="1" armature="0.01"/>',
