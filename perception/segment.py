@@ -8,7 +8,8 @@ image (None, wrong shape or dtype, empty, constant colour such as all-white, NaN
   as in training) and its probability map is resized back bilinearly before the 0.5 threshold.
 - Classical: for plain backgrounds. The background is estimated by a median filter wider than any cable, and a
   pixel is foreground when its colour (Lab) is far from that background; the threshold adapts to the image (Otsu
-  on the distance, floored); thin elongated components survive, blobs and specks are removed.
+  on the distance, floored); parts wider than any cable are cut away (`remove_thick`: a gripper or a connector
+  touching a cable), and of the rest thin elongated components survive, compact blobs and specks do not.
 
 Which one runs is chosen by name (`segment(rgb, method=…)`), e.g. from the cell config's perception section.
 """
@@ -62,6 +63,24 @@ def _clean(mask: np.ndarray, min_area: int, min_elongation: float) -> np.ndarray
     return (keep[labels] * 255).astype(np.uint8)
 
 
+def remove_thick(mask: np.ndarray, max_width_px: float) -> np.ndarray:
+    """Clear the parts of a 0/255 mask wider than `max_width_px` (blobs: grippers, connectors, tools).
+
+    A cable is never wider than that; where the distance transform exceeds half of it, the region within that
+    distance (the blob's body) is removed, and what stays attached (the cables) is kept.
+    """
+    half = max_width_px / 2.0
+    dt = cv2.distanceTransform((mask > 0).astype(np.uint8), cv2.DIST_L2, 3)
+    core = (dt > half).astype(np.uint8)
+    if not core.any():
+        return mask
+    k = int(2 * np.ceil(1.5 * half) + 5)  # corners of a rectangular blob lie √2·half from its core
+    body = cv2.dilate(core, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    out = mask.copy()
+    out[body > 0] = 0
+    return out
+
+
 def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_contrast: float = 12.0,
                       min_area_px: int = 60) -> SegmentationResult:
     """Cables as thin structures that differ in colour from the local background (plain-ish backgrounds).
@@ -87,7 +106,10 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
     thr = max(min_contrast, otsu / 4.0)
     fg = (dist > thr).astype(np.uint8) * 255
     fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-    fg = _clean(fg, max(4, int(min_area_px * scale * scale)), min_elongation=6.0)
+    min_area = max(4, int(min_area_px * scale * scale))
+    fg = _clean(fg, min_area, min_elongation=6.0)  # compact blobs go whole, before they are cut into slivers
+    fg = remove_thick(fg, max_cable_width_px * scale)
+    fg = _clean(fg, min_area, min_elongation=6.0)
     mask = cv2.resize(fg, (w, h), interpolation=cv2.INTER_LINEAR)
     mask = np.where(mask > 127, 255, 0).astype(np.uint8)
     return SegmentationResult(ok=True, mask=mask, method="classical", elapsed_ms=(time.perf_counter() - t0) * 1e3)
