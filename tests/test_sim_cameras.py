@@ -79,6 +79,7 @@ def test_gripper_camera_moves_with_the_hand(cell):
     f1 = cam.grab()
     assert np.linalg.norm(f1.T_base_cam[:3, 3] - f0.T_base_cam[:3, 3] - [0.03, 0, 0]) < 1e-3
     assert f1.stamp > f0.stamp
+    assert f1.stamp == pytest.approx(cell.clock.now())  # cell-clock seconds
 
 
 def _renders(seed):

@@ -514,9 +514,10 @@ class SimCamera(Camera):
     """A rendered camera: fixed at a cell frame or eye-in-hand through T_tcp_cam."""
 
     def __init__(self, name: str, world: World, opts: SimCameraOptions, T_base_cam: np.ndarray | None,
-                 noise_std: float, rng: np.random.Generator):
+                 noise_std: float, rng: np.random.Generator, clock: SimClock | None = None):
         super().__init__(name)
         self._w = world
+        self._clock = clock
         self.opts = opts
         self.width, self.height = opts.width, opts.height
         self.K = intrinsics(opts.width, opts.height, opts.fovy)
@@ -557,7 +558,7 @@ class SimCamera(Camera):
             depth = self._w.render(self.name, self.width, self.height, "depth")
             depth[depth >= 0.99 * self._w.model.vis.map.zfar * self._w.model.stat.extent] = 0.0
         return Frame(rgb=rgb, depth=depth, K=self.K.copy(), dist=np.zeros(5), T_base_cam=self.T_base_cam(),
-                     stamp=self._w.time, name=self.name)
+                     stamp=self._clock.now() if self._clock else self._w.time, name=self.name)
 
 
 # --- operator ---------------------------------------------------------------------------------
@@ -659,7 +660,7 @@ def open_sim_cell(config: CellConfig, seed: int = 0, overrides: dict[str, Any] |
     robot = SimRobot(world, clock, robot_opts, config.limits, q_start)
     gripper = SimGripper(world, gripper_opts, config.limits)
     cameras = {name: SimCamera(name, world, opt, frames.get(opt.frame) if opt.frame else None,
-                               sample.camera_noise_std, noise_rngs[i])
+                               sample.camera_noise_std, noise_rngs[i], clock)
                for i, (name, opt) in enumerate(cam_opts.items())}
     operator = SimOperator(world)
     world.step(settings.settle_time)  # let the cable come to rest before time starts
