@@ -28,6 +28,8 @@ async def test_labels_are_stored_beside_the_outcome_and_stats_count_either(tmp_p
         await wait_for(pilot, lambda: app.live.finished, what="two quick trials")
         assert [e["outcome"] for e in app.live.ended] == ["success", "success"]
         first, second = (e["run_id"] for e in app.live.ended)
+        status = app.get_screen("run").query_one("#run-status").render().plain
+        assert f"trial 2/2  run {second}" in status and "done: 2/2 ok" in status
 
         # the recipes list shows the last run and n/N
         await pilot.press("1")

@@ -58,6 +58,9 @@ from cell.ui.widgets.title_bar import TitleBar
 
 #: wall seconds between two tick messages to the UI (status changes in between are merged)
 TICK_MESSAGE_S = 0.1
+#: what a LiveRun keeps for redrawing the run screen (older entries scroll out, as in the widgets)
+LOG_KEEP = 1000
+ATTEMPTS_KEEP = 200
 #: recipes shown when no --recipes folder is given and ./recipes does not exist
 DEFAULT_RECIPES_DIR = CELLS_DIR.parent
 
@@ -309,6 +312,7 @@ class CellApp(App):
                 live.feedback[path] = msg
             entries.append((e.t, path, status, msg))
         live.log.extend(entries)
+        del live.log[:-LOG_KEEP]
         if (screen := self._run_screen()) is not None:
             screen.ticked(live, entries)
 
@@ -321,6 +325,7 @@ class CellApp(App):
         row = AttemptRow(e.attempt_id, e.run_id, rec.skill, rec.node_path, rec.outcome or "failure", rec.cause,
                          rec.message or "", dict(rec.measurements), [(k, str(p)) for k, p in rec.artifacts])
         live.attempts.append(row)
+        del live.attempts[:-ATTEMPTS_KEEP]
         new_frames = {}
         for kind, path in row.artifacts:
             if kind == "rgb":
