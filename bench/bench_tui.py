@@ -52,7 +52,7 @@ async def in_app(recipe_path: Path, trials: int, seed: int, db: Path) -> tuple[f
         return original(message)
 
     app.post_message = counting
-    async with app.run_test(size=(120, 40)) as pilot:
+    async with app.run_test(size=(120, 40)):
         t0, c0 = time.perf_counter(), time.process_time()
         app.start(recipe_path, trials=trials, seed=seed)
         while not (app.live is not None and app.live.finished):

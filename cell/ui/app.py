@@ -126,7 +126,7 @@ class LiveRun:
         return found
 
 
-def camera_of(record_skill: str, measurements: dict[str, Any], path: str, cameras: list[str]) -> str | None:
+def camera_of(measurements: dict[str, Any], path: str, cameras: list[str]) -> str | None:
     """Which camera an RGB artifact came from: the attempt's ``camera`` measurement, else a camera name at the
     end of the file name (``001-capture-side.png``)."""
     cam = measurements.get("camera")
@@ -329,7 +329,7 @@ class CellApp(App):
         new_frames = {}
         for kind, path in row.artifacts:
             if kind == "rgb":
-                cam = camera_of(rec.skill, row.measurements, path, live.cameras)
+                cam = camera_of(row.measurements, path, live.cameras)
                 if cam is not None:
                     new_frames[cam] = path
         live.frames.update(new_frames)
