@@ -76,14 +76,16 @@ async def test_start_watch_pause_stop_then_find_it_in_history_and_stats(app, fac
         assert attempts.row_count == 2 and "width_m=" in str(attempts.get_row_at(0)[4])
 
         # pause: the cell clock stands still; resume: it goes on
+        clock = factory.cells[-1].clock
         await pilot.press("p")
         await wait_for(pilot, lambda: app.lifecycle.state == "paused", what="paused")
-        await pilot.pause(0.2)
-        t_paused = app.live.t
-        await pilot.pause(0.3)
-        assert app.live.t == t_paused and "paused" in status_line(app)
+        await pilot.pause(0.5)  # the tick in flight when p was pressed has ended by now
+        t_paused = clock.now()
+        await pilot.pause(0.5)
+        assert clock.now() == t_paused and "paused" in status_line(app)
         await pilot.press("p")
-        await wait_for(pilot, lambda: app.live.t > t_paused + 0.1, what="clock running again")
+        await wait_for(pilot, lambda: clock.now() > t_paused + 0.1 and app.live.t > t_paused,
+                       what="clock running again")
 
         await pilot.press("s")
         await wait_for(pilot, lambda: app.live.finished, what="the batch to end")
