@@ -56,6 +56,14 @@ def run_trial(recipe_name: str, seed: int, trial: int, db: str) -> dict:
             d = np.asarray(m["direction_base"])
             out["dir_error_deg"] = float(np.degrees(np.arccos(np.clip(d @ truth.direction, -1, 1))))
             out["alpha_deg"], out["beta_deg"] = m["alpha_deg"], m["beta_deg"]
+            # the difficulty: how far the true tip is from the nominal one (grasp distance straight along x_g)
+            from cell.geometry import inv, pose_to_T
+
+            T_gb = inv(pose_to_T(runner.cell.robot.tcp_pose()))
+            tip_g = T_gb[:3, :3] @ truth.position + T_gb[:3, 3]
+            dir_g = T_gb[:3, :3] @ truth.direction
+            out["true_lateral_mm"] = 1000 * float(np.hypot(tip_g[1], tip_g[2]))
+            out["true_dir_dev_deg"] = float(np.degrees(np.arccos(np.clip(dir_g[0], -1, 1))))
 
     store = Store(db)
     runner = Runner(recipe, store=store, seed=seed, trials=1, on_event=on_event, tick_events=False,
@@ -117,6 +125,12 @@ def main() -> None:
                   f"p95 {np.percentile(tip, 95):.2f}, max {np.max(tip):.2f} (n={len(tip)})")
             print(f"  tip direction error vs truth: mean {np.mean(ang):.2f}°, median {np.median(ang):.2f}°, "
                   f"p95 {np.percentile(ang, 95):.2f}°, max {np.max(ang):.2f}°")
+        lat = [r["true_lateral_mm"] for r in rs if "true_lateral_mm" in r]
+        dev = [r["true_dir_dev_deg"] for r in rs if "true_dir_dev_deg" in r]
+        if lat:
+            print(f"  true tip vs nominal (x_g at the grasp distance): lateral offset mean {np.mean(lat):.2f} mm "
+                  f"(p95 {np.percentile(lat, 95):.2f}), direction off x_g mean {np.mean(dev):.1f}° "
+                  f"(p95 {np.percentile(dev, 95):.1f}°)")
         print(f"  wall per trial: mean {np.mean(wall):.1f} s, max {np.max(wall):.1f} s "
               f"(cell time mean {np.mean([r['cell_s'] for r in rs]):.1f} s)")
         if os.environ.get("BENCH_VERBOSE"):
