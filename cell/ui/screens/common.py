@@ -25,11 +25,11 @@ def pct(x: float | None) -> str:
 
 
 def short_value(v: Any) -> str:
-    """A measurement for a table cell: numbers with 4 significant digits, short lists inline."""
+    """A measurement for a table cell: numbers with 3 significant digits, short lists inline."""
     if isinstance(v, bool) or v is None:
         return str(v)
     if isinstance(v, float):
-        return f"{v:.4g}"
+        return f"{v:.3g}"
     if isinstance(v, (list, tuple)):
         if len(v) <= 6 and all(isinstance(x, (int, float)) for x in v):
             return "[" + ", ".join(f"{x:.3g}" for x in v) + "]"
@@ -38,16 +38,20 @@ def short_value(v: Any) -> str:
     return text if len(text) <= 24 else text[:21] + "..."
 
 
-def measurements_text(m: dict[str, Any], limit: int = 4) -> str:
-    """The first ``limit`` scalar measurements as ``name=value``; pose vectors and long lists are left out."""
-    parts = []
+def measurements_text(m: dict[str, Any], limit: int = 4, max_chars: int = 56) -> str:
+    """Up to ``limit`` scalar measurements as ``name=value`` within ``max_chars`` (``…`` marks what is left
+    out, so a clipped cell never reads as a different number); pose vectors and long lists are skipped."""
+    parts: list[str] = []
+    more = False
     for k, v in m.items():
         if isinstance(v, (list, tuple, dict)) and not (isinstance(v, (list, tuple)) and len(v) <= 3):
             continue
-        parts.append(f"{k}={short_value(v)}")
-        if len(parts) == limit:
+        part = f"{k}={short_value(v)}"
+        if len(parts) == limit or len(" ".join([*parts, part])) > max_chars:
+            more = True
             break
-    return " ".join(parts)
+        parts.append(part)
+    return " ".join(parts) + (" …" if more else "")
 
 
 def started_text(iso: str | None) -> str:
