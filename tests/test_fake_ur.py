@@ -188,6 +188,7 @@ def test_smoke_recipe_end_to_end_on_the_fake_controller(tmp_path, fake_ur):
 @pytest.mark.parametrize("fault,expect_message", [("protective_stop", "protective stop"),
                                                   ("stop_script", "script is not running"),
                                                   ("silent", "no new state|no answer"),
+                                                  ("slow", "no new state|no answer"),
                                                   ("drop", "lost|no answer|died")])
 def test_a_fault_mid_run_fails_the_skill_and_faults_the_cell(tmp_path, fake_ur, fault, expect_message):
     reset_fake(fake_ur)
@@ -196,7 +197,8 @@ def test_a_fault_mid_run_fails_the_skill_and_faults_the_cell(tmp_path, fake_ur, 
     def on_attempt(record):
         if record.node_path.endswith("capture top") and not injected.is_set():
             injected.set()  # during "go above warehouse", which starts next
-            threading.Timer(0.15, fake_ur.fault, args=(fault,)).start()
+            kwargs = {"seconds": 1.5} if fault == "slow" else {}
+            threading.Timer(0.15, fake_ur.fault, args=(fault,), kwargs=kwargs).start()
 
     lifecycle = CellLifecycle()
     t0 = time.monotonic()
