@@ -64,6 +64,10 @@ async def test_start_watch_pause_stop_then_find_it_in_history_and_stats(app, fac
         lines = tree.render_text().plain.splitlines()
         assert any(line.endswith("— moving to above_warehouse") and "▶ move_to \"creep\"" in line for line in lines)
         assert any("✔ gripper \"open gripper\"" in line for line in lines)
+        # as drawn on the screen: one line per node, none wrapped (the last one is the last node)
+        drawn = ["".join(seg.text for seg in strip) for strip in tree.render_lines(tree.region.reset_offset)]
+        assert len(drawn) == len(tree.rows) == 6 and drawn[-1].lstrip().startswith("└─ · move_to \"go home\"")
+        assert "▶ move_to \"creep\"" in drawn[3]
         assert "running: creep — moving to above_warehouse" in status_line(app)
         assert "trial 1/1" in status_line(app)
         log = app.screen.query_one(EventLog).entries

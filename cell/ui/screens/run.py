@@ -27,7 +27,7 @@ ATTEMPT_ROWS = 50
 class StatusLines(Widget):
     """The two status lines; `set` repaints them without a new layout (they have a fixed height)."""
 
-    DEFAULT_CSS = "StatusLines { height: 2; }"
+    DEFAULT_CSS = "StatusLines { height: 2; text-wrap: nowrap; text-overflow: ellipsis; }"
 
     def __init__(self, *, id: str | None = None) -> None:
         super().__init__(id=id)

@@ -49,7 +49,7 @@ def half_block_text(rgb: np.ndarray, cols: int, rows: int) -> Text:
 class CameraPreview(Widget):
     """Preview of the latest frame of one of the cell's cameras; `cycle_camera` chooses the next one."""
 
-    DEFAULT_CSS = "CameraPreview { height: 1fr; }"
+    DEFAULT_CSS = "CameraPreview { height: 1fr; text-wrap: nowrap; text-overflow: clip; }"
 
     def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
         super().__init__(id=id, classes=classes)

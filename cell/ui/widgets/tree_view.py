@@ -76,7 +76,7 @@ class LiveTree(Widget):
     a new tree is shown, and lines wider than the pane end in an ellipsis.
     """
 
-    DEFAULT_CSS = "LiveTree { width: 100%; height: auto; }"
+    DEFAULT_CSS = "LiveTree { width: 100%; height: auto; text-wrap: nowrap; text-overflow: ellipsis; }"
 
     def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
         super().__init__(id=id, classes=classes)
