@@ -1,4 +1,5 @@
 # `make run` and `make test` are the two commands of the README: each sets up .venv on first use.
+# `make run` is the main job: seed 001's DLO-in-hole recipe, 3 trials on the simulated cell.
 export MUJOCO_GL ?= egl
 VENV := .venv/bin
 
@@ -8,7 +9,7 @@ setup:
 	@bash scripts/setup.sh
 
 run: setup
-	$(VENV)/cell run recipes/smoke.yaml --trials 3
+	$(VENV)/cell run recipes/insert_wire.yaml --trials 3
 
 test: setup
 	$(VENV)/python -m pytest -q
