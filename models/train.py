@@ -40,6 +40,7 @@ class TrainConfig:
     render_fraction: float = 0.3  # share of each batch drawn from rendered frames, when any are given
     threads: int = 2
     time_budget_s: float | None = None  # stop after the epoch that crosses it (the best weights are kept)
+    init_weights: str | None = None  # start from these weights (fine-tuning) instead of a random init
 
 
 @dataclass
@@ -125,7 +126,12 @@ def train_segmenter(
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(max(1, cfg.threads))
     rng = np.random.default_rng([cfg.seed, 7])
-    model = CableUNet(cfg.widths)
+    if cfg.init_weights:
+        from models.weights import load_segmenter
+
+        model, _ = load_segmenter(cfg.init_weights)
+    else:
+        model = CableUNet(cfg.widths)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=1e-4)
     steps_per_epoch = max(1, cfg.samples_per_epoch // cfg.batch_size)
     total = steps_per_epoch * cfg.epochs
@@ -175,6 +181,7 @@ def train_segmenter(
         result.epochs.append(rep)
         score = val_iou if val_r is None else 0.5 * (val_iou + val_r)
         info = {**(meta or {}), "seed": cfg.seed, "epoch": epoch + 1, "val_iou": val_iou,
+                "init": cfg.init_weights,
                 "val_iou_renders": val_r, "train_samples": (epoch + 1) * steps_per_epoch * cfg.batch_size,
                 "renders": len(renders)}
         save_segmenter(model, out_dir / f"checkpoint_epoch{epoch + 1:02d}.pt", info)

@@ -72,6 +72,12 @@ def test_training_loop_smoke(tmp_path):
     assert (tmp_path / "checkpoint_epoch01.pt").is_file() and res.weights_path.is_file()
     _, meta = load_segmenter(res.weights_path)
     assert meta["epoch"] == 1 and meta["seed"] == 1
+    # Fine-tuning starts from the given weights (same architecture, recorded in the metadata).
+    cfg2 = TrainConfig(seed=2, epochs=1, samples_per_epoch=2, batch_size=2, crop=32, widths=(16, 16), val_samples=2,
+                       threads=1, init_weights=str(res.weights_path))
+    res2 = train_segmenter(cfg2, tmp_path / "ft")
+    net2, meta2 = load_segmenter(res2.weights_path)
+    assert net2.widths == (4, 8) and meta2["init"] == str(res.weights_path)
 
 
 def test_augment_frame_and_iou():
