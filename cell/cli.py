@@ -72,8 +72,12 @@ _train_group = _subgroup("train", "Train the models perception uses.")
 @click.option("--renders", type=int, default=0, show_default=True,
               help="Simulator renders (with exact masks) to mix into training; 0 = procedural scenes only.")
 @click.option("--time-budget", type=float, default=None, help="Stop after the epoch that passes this many seconds.")
+@click.option("--lr", type=float, default=3e-3, show_default=True, help="Peak learning rate (one-cycle schedule).")
+@click.option("--init", "init_weights", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Start from these weights (fine-tune) instead of a random initialisation.")
 @click.option("--install", is_flag=True, help="Copy best.pt to the package weights (models/weights/cable_unet.pt).")
-def train_segmentation(out_dir, seed, epochs, samples_per_epoch, batch_size, renders, time_budget, install):
+def train_segmentation(out_dir, seed, epochs, samples_per_epoch, batch_size, renders, time_budget, lr, init_weights,
+                       install):
     """Train the cable segmenter from scratch (CPU), printing the validation IoU per epoch."""
     import shutil
     import sys
@@ -88,7 +92,7 @@ def train_segmentation(out_dir, seed, epochs, samples_per_epoch, batch_size, ren
         if value < 1:
             raise click.BadParameter(f"must be ≥ 1 (got {value})", param_hint=name)
     cfg = TrainConfig(seed=seed, epochs=epochs, samples_per_epoch=samples_per_epoch, batch_size=batch_size,
-                      time_budget_s=time_budget)
+                      time_budget_s=time_budget, lr=lr, init_weights=init_weights)
     # torch's optimiser imports triton lazily; importing it after MuJoCo has opened an EGL context segfaults,
     # so load it first.
     import torch._dynamo  # noqa: F401
