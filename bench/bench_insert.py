@@ -47,7 +47,7 @@ def run_trial(recipe_name: str, seed: int, trial: int, db: str) -> dict:
         if runner is not None and runner.cell is not None and "bend_deg" not in out:
             out["bend_deg"] = runner.cell.truth.sampled.get("tip_bend_deg")
         if isinstance(event, AttemptFinished) and event.record.skill == "correct_tip" \
-                and event.record.outcome == "success":
+                and "tip_base" in event.record.measurements:
             m = event.record.measurements
             truth = runner.cell.truth.tip_pose()
             err = np.asarray(m["tip_base"]) - truth.position

@@ -417,6 +417,8 @@ class SimGripper(Gripper):
     name = "gripper"
     #: A move ended this far short of its target (m, per finger) means the fingers stopped on an object.
     BLOCKED = 0.0002
+    #: A finger moving faster than this (m/s) is not held by an object.
+    FREE_SPEED = 0.02
 
     def __init__(self, world: World, opts: SimGripperOptions, limits: safety.Limits):
         super().__init__(limits)
@@ -491,8 +493,10 @@ class SimGripper(Gripper):
         err = q - self._target
         if not self._blocked and abs(err) > self.BLOCKED and abs(qd) < 1e-3:
             self._blocked = True  # stalled short of the target: an object is between the fingers
-        elif self._blocked and abs(err) < self.BLOCKED / 2:
-            self._blocked = False  # the object is gone (slipped out)
+        elif self._blocked and (abs(err) < self.BLOCKED / 2 or abs(qd) > self.FREE_SPEED):
+            # the object is gone (slipped out), or the stall was momentary (a finger opening past a wire that
+            # brushed it): a finger moving this fast squeezes nothing, and squeezing on would fling it about
+            self._blocked = False
         w.data.ctrl[act] = q - np.sign(err) * 3.0 * self._force / FINGER_KP if self._blocked else self._target
         return None
 
