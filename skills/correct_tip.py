@@ -121,8 +121,11 @@ class CorrectTip(Skill):
             # no colour filter here: where a finger occludes the wire, the tip's piece may be joined to the
             # finger's edge in one instance; being near the expected tip is what selects it
             px_per_m = self._px_per_m(frame, T_bg)
-            # where the grasp-time model puts the tip, as a pixel of this camera
-            expected = project_points((T_bg @ np.r_[grasp["tip_g"], 1.0])[None, :3], frame.K, frame.T_base_cam)[0]
+            # where the grasp-time model puts the tip, as a pixel of this camera — at the fingers' height: the
+            # scan's depth is its weak direction (~5 mm per pixel of disparity over a 4 cm baseline at 28 cm)
+            # and the short stick-out hangs level
+            tip_g = np.array([grasp["tip_g"][0], grasp["tip_g"][1], 0.0])
+            expected = project_points((T_bg @ np.r_[tip_g, 1.0])[None, :3], frame.K, frame.T_base_cam)[0]
             tip = image_tip(res.instances, toward, px_per_m * window, near_px=expected,
                             near_radius_px=p.search_radius_m * px_per_m, mask=res.mask)
             if tip is None:
