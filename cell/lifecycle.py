@@ -13,7 +13,8 @@ Illegal triggers raise `LifecycleError` with one line that says what to do, e.g.
 ``cannot start: the cell is estopped; reset it first``.
 
 The machine is locked (`transitions.extensions.LockedMachine`): the runner's thread and a UI thread may
-trigger it concurrently. Listeners added with `on_change` are called (old, new, trigger) after each change.
+trigger it concurrently. Listeners added with `on_change` are called (old, new, trigger) after each change,
+until `remove_listener` takes them off (a lifecycle outlives the runners that listen to it).
 """
 
 from __future__ import annotations
@@ -86,6 +87,14 @@ class CellLifecycle:
     def on_change(self, listener: Callable[[str, str, str], None]) -> None:
         """Call ``listener(old_state, new_state, trigger)`` after every transition (from the triggering thread)."""
         self._listeners.append(listener)
+
+    def remove_listener(self, listener: Callable[[str, str, str], None]) -> None:
+        """Stop calling ``listener`` (one added with `on_change`); a listener not added, or already removed, is
+        ignored, so a caller may remove it on every way out."""
+        try:
+            self._listeners.remove(listener)
+        except ValueError:
+            pass
 
     def _notify(self, event) -> None:
         old = event.transition.source

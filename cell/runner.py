@@ -262,7 +262,8 @@ class Runner:
         realtime: on a simulated cell, also hold the tick rate in wall time (for watching it live).
         on_event: callback for `RunnerEvent`s (runner thread; keep it cheap).
         max_duration_s: cell-clock seconds after which a trial fails with cause ``max_duration``.
-        lifecycle: share a `CellLifecycle` between runs (a UI does, so an e-stop outlives one run).
+        lifecycle: share a `CellLifecycle` between runs (a UI does, so an e-stop outlives one run). The Runner
+            listens to it from construction until `run` returns (or raises), then takes its listener off.
         cell_factory: ``(config, seed) -> Cell`` replacing `cell.devices.open_cell` (tests).
         tick_events: send a `Tick` to ``on_event`` after every tick (False: trial and attempt events only).
     """
@@ -361,6 +362,17 @@ class Runner:
         Raises ConfigError (bad cell config) before any run is logged; LifecycleError when the cell is
         faulted or e-stopped (reset it first).
         """
+        try:
+            runs = self._run_batch()
+        finally:
+            # the batch is over: a shared lifecycle (the UI's) outlives this Runner, so stop listening to it
+            self.lifecycle.remove_listener(self._state_changed)
+        successes = sum(1 for r in runs if r["outcome"] == "success")
+        return {"recipe": self.recipe.name, "batch": self.batch, "trials": self.trials, "successes": successes,
+                "runs": runs}
+
+    def _run_batch(self) -> list[dict[str, Any]]:
+        """Connect the cell, run the trials until done or stopped, disconnect; the trials' summaries."""
         config = self._cell_config()
         if self.lifecycle.state == "offline":
             self.lifecycle.connect()
@@ -380,9 +392,7 @@ class Runner:
                 self.lifecycle.disconnect()
             except LifecycleError:  # e-stopped or faulted by another thread just now: that state stays
                 pass
-        successes = sum(1 for r in runs if r["outcome"] == "success")
-        return {"recipe": self.recipe.name, "batch": self.batch, "trials": self.trials, "successes": successes,
-                "runs": runs}
+        return runs
 
     def _install_sigint(self) -> Callable[[], None]:
         """First Ctrl-C: a clean stop; a second one: KeyboardInterrupt (handled as a stop by the loop)."""

@@ -111,3 +111,22 @@ def test_concurrent_triggers_keep_the_machine_consistent():
     for (old, new), (old2, _) in zip(seen, seen[1:]):
         assert (old, new) in {("running", "paused"), ("paused", "running")}
         assert new == old2
+
+
+def test_a_removed_listener_is_not_called_and_removing_twice_is_harmless():
+    lc = CellLifecycle()
+    kept, dropped = [], []
+
+    def keep(old, new, trig):
+        kept.append(trig)
+
+    def drop(old, new, trig):
+        dropped.append(trig)
+
+    lc.on_change(keep)
+    lc.on_change(drop)
+    lc.connect()
+    lc.remove_listener(drop)
+    lc.remove_listener(drop)  # already gone: ignored
+    lc.start()
+    assert kept == ["connect", "start"] and dropped == ["connect"]

@@ -280,6 +280,39 @@ def test_control_calls_outside_a_run_are_refused(store, cell_yaml):
         runner.resume()
 
 
+
+def test_a_runner_stops_listening_to_a_shared_lifecycle_when_its_batch_ends(store, cell_yaml):
+    """A UI shares one lifecycle across many runs: a finished Runner must not keep hearing its changes."""
+    lifecycle = CellLifecycle()
+    events_of_runs: list[list] = []
+    for _ in range(3):
+        got = []
+        Runner(TreeRecipe("x", smoke_tree, cell=cell_yaml), store=store, cell_factory=FakeCellFactory(),
+               lifecycle=lifecycle, on_event=got.append).run()
+        events_of_runs.append(got)
+
+    def heard():
+        return [[(e.old, e.new) for e in got if isinstance(e, StateChanged)] for got in events_of_runs]
+
+    # while each batch ran, its runner heard the cell's changes (connect ... disconnect)
+    assert all(h[0] == ("offline", "idle") and h[-1] == ("idle", "offline") for h in heard())
+    before = heard()
+    lifecycle.connect()
+    lifecycle.estop()
+    lifecycle.reset()
+    assert heard() == before  # no finished runner heard these (each was dropped)
+
+    # a batch refused at the start (e-stopped cell) lets go as well
+    lifecycle.estop()
+    got = []
+    refused = Runner(TreeRecipe("x", smoke_tree, cell=cell_yaml), store=store, cell_factory=FakeCellFactory(),
+                     lifecycle=lifecycle, on_event=got.append)
+    with pytest.raises(LifecycleError, match="reset it first"):
+        refused.run()
+    lifecycle.reset()
+    assert not [e for e in got if isinstance(e, StateChanged)]
+
+
 # --- real processes: Ctrl-C and SIGKILL --------------------------------------------------------------
 SCRIPT = """
 import sys
