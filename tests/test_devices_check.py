@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import socket
-import threading
 import time
 from pathlib import Path
 
@@ -14,6 +12,7 @@ from click.testing import CliRunner
 from cell.cli import cli
 from cell.devices.console import ConsoleOperator, ask_stdin
 from fixtures.fake_ur import fake_cell_config, fake_ur, reset_fake  # noqa: F401 (fixture)
+from fixtures.silent_listener import silent_listener
 
 pytestmark = pytest.mark.timeout(60)
 ROOT = Path(__file__).resolve().parent.parent
@@ -26,34 +25,8 @@ def invoke(*args):
 @pytest.fixture
 def silent_rtde():
     """127.0.0.N with a listener on 30004 that accepts and never speaks, and nothing on the other ports."""
-    for n in range(180, 200):
-        s = socket.socket()
-        try:
-            s.bind((f"127.0.0.{n}", 30004))
-        except OSError:
-            s.close()
-            continue
-        s.listen(4)
-        s.settimeout(0.1)
-        held, stop = [], threading.Event()
-
-        def accept():
-            while not stop.is_set():
-                try:
-                    held.append(s.accept()[0])
-                except OSError:
-                    pass
-
-        t = threading.Thread(target=accept, daemon=True)
-        t.start()
-        yield f"127.0.0.{n}"
-        stop.set()
-        t.join()
-        for c in held:
-            c.close()
-        s.close()
-        return
-    pytest.fail("no free loopback address")
+    with silent_listener(30004, range(180, 200)) as host:
+        yield host
 
 
 def write_cell(tmp_path: Path, host: str, **robot) -> Path:

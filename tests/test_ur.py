@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -24,6 +22,7 @@ from cell.geometry import pose_error
 from cell.kinematics import fk_pose
 from cell.sim.fake_ur.arm import HOME_Q
 from fixtures.fake_ur import fake_ur, make_robot, robot, ur_robot  # noqa: F401 (fixtures)
+from fixtures.silent_listener import silent_listener as listen_silently
 from skills.base import Skill
 
 pytestmark = pytest.mark.timeout(60)
@@ -256,35 +255,8 @@ def test_slow_controller_times_out(robot, fake_ur):
 @pytest.fixture
 def silent_listener():
     """A listener on 127.0.0.N:30004 that accepts and never says a word (ur_rtde's constructor hangs on it)."""
-    for n in range(200, 254):
-        s = socket.socket()
-        try:
-            s.bind((f"127.0.0.{n}", 30004))
-        except OSError:
-            s.close()
-            continue
-        s.listen(4)
-        held = []
-        stop = threading.Event()
-
-        def accept():
-            s.settimeout(0.1)
-            while not stop.is_set():
-                try:
-                    held.append(s.accept()[0])
-                except OSError:
-                    pass
-
-        t = threading.Thread(target=accept, daemon=True)
-        t.start()
-        yield f"127.0.0.{n}"
-        stop.set()
-        t.join()
-        for c in held:
-            c.close()
-        s.close()
-        return
-    pytest.fail("no free loopback address for a silent listener")
+    with listen_silently(30004, range(200, 254)) as host:
+        yield host
 
 
 def test_connect_to_a_silent_listener_fails_within_its_deadline(silent_listener):
