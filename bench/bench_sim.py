@@ -49,13 +49,11 @@ def _move(cell, pose, speed=0.25):
     _run_until(cell, cell.robot.motion_done)
 
 
-def insertion_scene(seed: int = 2):
-    """A cell with the wire grasped 3 cm from its tip and the tip aligned 1 cm before the hole entry."""
-    cell = open_sim_cell(load_cell_config("sim"), seed=seed, resolution=(64, 48),
-                         overrides={"sim": {"randomize": {"cable_curvature": [0, 0], "tip_bend_deg": [0, 0]}}})
+def _grasp_near_tip(cell) -> None:
+    """Grasp the wire 3 cm from its tip (ground truth; the hand turned to the heading of its last stretch) and
+    lift it 6 cm."""
     pts = cell.truth.centreline()
-    s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
-    p = np.array([np.interp(s[-1] - 0.03, s, pts[:, k]) for k in range(3)])
+    p = cell.truth.point_from_tip(0.03)
     d = pts[-1] - pts[-3]
     rv = (Rotation.from_euler("z", np.arctan2(d[1], d[0])) * DOWN).as_rotvec()
     _move(cell, np.r_[p + [0, 0, 0.04], rv])
@@ -63,6 +61,13 @@ def insertion_scene(seed: int = 2):
     cell.gripper.move(0.0, 0.05, 10.0)
     _run_until(cell, cell.gripper.motion_done)
     _move(cell, np.r_[p + [0, 0, 0.06], rv], 0.1)
+
+
+def insertion_scene(seed: int = 2):
+    """A cell with the wire grasped 3 cm from its tip and the tip aligned 1 cm before the hole entry."""
+    cell = open_sim_cell(load_cell_config("sim"), seed=seed, resolution=(64, 48),
+                         overrides={"sim": {"randomize": {"cable_curvature": [0, 0], "tip_bend_deg": [0, 0]}}})
+    _grasp_near_tip(cell)
     _move(cell, cell.pose("above_hole"))
     hole = cell.truth.hole_T("terminal_1")
     pose = cell.pose("above_hole").copy()
@@ -192,16 +197,7 @@ def write_images(console: Console, out_dir: Path, seed: int = 2) -> None:
     cell.robot.move_l(cell.pose("above_warehouse"), 0.5, 2.0)
     _run_until(cell, cell.robot.motion_done)
     scans["gripper_scan"] = view_image(cell, "gripper")
-    pts = cell.truth.centreline()
-    s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
-    p = np.array([np.interp(s[-1] - 0.03, s, pts[:, k]) for k in range(3)])
-    d = pts[-1] - pts[-3]
-    rv = (Rotation.from_euler("z", np.arctan2(d[1], d[0])) * DOWN).as_rotvec()
-    _move(cell, np.r_[p + [0, 0, 0.04], rv])
-    _move(cell, np.r_[p, rv], 0.1)
-    cell.gripper.move(0.0, 0.05, 10.0)
-    _run_until(cell, cell.gripper.motion_done)
-    _move(cell, np.r_[p + [0, 0, 0.06], rv], 0.1)
+    _grasp_near_tip(cell)
     _move(cell, cell.pose("correction"))
     cell.clock.advance(0.5)
     images = {**scans, "gripper": view_image(cell, "gripper"), "side": view_image(cell, "side"),

@@ -27,8 +27,7 @@ def move(cell, pose, speed=0.2):
 def grasp_and_present(cell, lateral_offset=0.0):
     """Grasp 3 cm from the tip, then put the tip 1 cm before the hole entry, offset sideways (hole y)."""
     pts = cell.truth.centreline()
-    s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
-    p = np.array([np.interp(s[-1] - 0.03, s, pts[:, k]) for k in range(3)])
+    p = cell.truth.point_from_tip(0.03)
     d = pts[-1] - pts[-3]
     rv = (Rotation.from_euler("z", np.arctan2(d[1], d[0])) * DOWN).as_rotvec()
     move(cell, np.r_[p + [0, 0, 0.04], rv])

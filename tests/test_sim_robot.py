@@ -92,16 +92,9 @@ def test_speed_l_moves_at_the_commanded_velocity_and_stop_l_stops(cell):
     assert np.linalg.norm(r.tcp_pose()[:3] - p2) < 2e-4
 
 
-def _grasp_point(cell, from_tip=0.03):
-    pts = cell.truth.centreline()
-    s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
-    p = np.array([np.interp(s[-1] - from_tip, s, pts[:, k]) for k in range(3)])
-    return p
-
-
 def _grasp_and_lift(cell, force):
     r, g = cell.robot, cell.gripper
-    p = _grasp_point(cell)
+    p = cell.truth.point_from_tip(0.03)
     r.move_l(np.r_[p + [0, 0, 0.04], DOWN], 0.3, 1.5)
     run_until(cell, r.motion_done)
     r.move_l(np.r_[p, DOWN], 0.1, 1.0)

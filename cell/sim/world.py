@@ -342,6 +342,13 @@ class GroundTruth:
         """Cable centreline points (N, 3), base frame, ordered clamp → tip."""
         return self._world.cable_points(cable or self.cables[0])
 
+    def point_from_tip(self, distance: float, cable: str | None = None) -> np.ndarray:
+        """The centreline point (3,), base frame, ``distance`` metres back from the tip along the cable (arc
+        length; e.g. where a test grasps the wire)."""
+        pts = self.centreline(cable)
+        s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+        return np.array([np.interp(s[-1] - distance, s, pts[:, k]) for k in range(3)])
+
     def tip_pose(self, cable: str | None = None) -> TipPose:
         pts = self.centreline(cable)
         d = pts[-1] - pts[-2]
