@@ -213,3 +213,25 @@ def test_driving_the_fingers_into_the_terminal_block_trips_a_protective_stop(cel
     assert r.protective_stopped()
     assert r.tcp_force()[2] > 50  # the block pushes the tool up
     assert r.tcp_pose()[2] + 0.003 > top - 0.002  # the fingertips stopped on the block's top
+
+
+def test_disconnected_sim_devices_refuse_commands_until_connected_again(cell):
+    r, g, cam = cell.robot, cell.gripper, next(iter(cell.cameras.values()))
+    assert r.is_connected and g.is_connected and cam.is_connected  # part of the world: open from the start
+    target = r.tcp_pose() + np.r_[0.0, 0.0, 0.02, 0.0, 0.0, 0.0]
+    for device in (r, g, cam):
+        device.disconnect()
+        assert not device.is_connected
+    with pytest.raises(DeviceError, match="^robot: not connected; call connect()"):
+        r.move_l(target)
+    with pytest.raises(DeviceError, match="^gripper: not connected; call connect()"):
+        g.move(0.01)
+    with pytest.raises(DeviceError, match=f"^camera {cam.name}: not connected; call connect()"):
+        cam.grab()
+    for device in (r, g, cam):
+        device.connect()
+    r.move_l(target)
+    g.move(0.01)
+    assert cam.grab().rgb.shape[2] == 3
+    run_until(cell, r.motion_done)
+    assert pose_error(r.tcp_pose(), target)[0] < 1e-3

@@ -46,6 +46,30 @@ Q_WORKING = np.array([np.pi, -1.9, 1.9, -1.57, -1.57, 0.0])
 MAX_JOINT_STEP = 0.5
 
 
+# --- connection -------------------------------------------------------------------------------
+
+class _PartOfTheWorld:
+    """The connection of a simulated device: it is part of the world, so it is open from the start;
+    `connect`/`disconnect` only say whether it takes commands, as the real adapters' lifecycle does."""
+
+    _connected = True
+
+    def connect(self) -> None:
+        self._connected = True
+
+    def disconnect(self) -> None:
+        self._connected = False
+
+    @property
+    def is_connected(self) -> bool:
+        return self._connected
+
+    def _require_connected(self, device: str) -> None:
+        """DeviceError naming ``device`` when a command comes while disconnected."""
+        if not self._connected:
+            raise DeviceError(device, "not connected; call connect()")
+
+
 # --- clock ------------------------------------------------------------------------------------
 
 class SimClock(Clock):
@@ -74,7 +98,7 @@ class SimClock(Clock):
 
 # --- robot ------------------------------------------------------------------------------------
 
-class SimRobot(Robot):
+class SimRobot(_PartOfTheWorld, Robot):
     """A UR5e-like arm whose hand is the gripper body welded to a mocap target."""
 
     name = "robot"
@@ -106,7 +130,6 @@ class SimRobot(Robot):
         self._protective = False
         self._protective_reason = ""
         self._estop = False
-        self._connected = True
         self._dout: dict[int, bool] = {}
         self._din: dict[int, bool] = {}
         world.set_target_quat(self._p_cmd, self._quat_cmd)
@@ -127,23 +150,12 @@ class SimRobot(Robot):
         return T
 
     # --- lifecycle ----------------------------------------------------------------------------
-    def connect(self) -> None:
-        self._connected = True
-
-    def disconnect(self) -> None:
-        self._connected = False
-
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
-
     def status(self) -> str:
         state = "emergency stopped" if self._estop else "protective stop" if self._protective else self._mode
         return f"sim UR5e, {state}"
 
     def _ready(self) -> None:
-        if not self._connected:
-            raise DeviceError("robot", "not connected; call connect()")
+        self._require_connected("robot")
         if self._estop:
             raise EmergencyStop("robot: emergency stop is engaged; reset it before moving")
         if self._protective:
@@ -411,7 +423,7 @@ class SimRobot(Robot):
 
 # --- gripper ----------------------------------------------------------------------------------
 
-class SimGripper(Gripper):
+class SimGripper(_PartOfTheWorld, Gripper):
     """Hand-E-like parallel gripper: 50 mm stroke, position control with a force limit."""
 
     name = "gripper"
@@ -430,21 +442,10 @@ class SimGripper(Gripper):
         self._rate = 0.05
         self._force = 20.0
         self._blocked = False
-        self._connected = True
         self._set_force(self._force)
         world.data.qpos[world.finger_qadr] = start / 2
         world.data.ctrl[world.gripper_act] = start / 2
         world.add_controller(self._plan)
-
-    def connect(self) -> None:
-        self._connected = True
-
-    def disconnect(self) -> None:
-        self._connected = False
-
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
 
     def status(self) -> str:
         return f"sim Hand-E, width {self.width() * 1000:.1f} mm"
@@ -457,8 +458,7 @@ class SimGripper(Gripper):
         self._w.model.actuator_forcerange[self._w.gripper_act] = [-2 * force, 2 * force]
 
     def _move(self, width: float, speed: float, force: float) -> None:
-        if not self._connected:
-            raise DeviceError("gripper", "not connected; call connect()")
+        self._require_connected("gripper")
         self._target = float(np.clip(width, 0.0, self.max_width)) / 2
         self._rate = max(speed, 1e-4) / 2
         self._force = max(force, 0.01)
@@ -514,7 +514,7 @@ class SimGripper(Gripper):
 
 # --- cameras ----------------------------------------------------------------------------------
 
-class SimCamera(Camera):
+class SimCamera(_PartOfTheWorld, Camera):
     """A rendered camera: fixed at a cell frame or eye-in-hand through T_tcp_cam."""
 
     def __init__(self, name: str, world: World, opts: SimCameraOptions, T_base_cam: np.ndarray | None,
@@ -529,17 +529,6 @@ class SimCamera(Camera):
         self.T_tcp_cam = None if opts.T_tcp_cam is None else pose_to_T(opts.T_tcp_cam)
         self.noise_std = noise_std
         self._rng = rng
-        self._connected = True
-
-    def connect(self) -> None:
-        self._connected = True
-
-    def disconnect(self) -> None:
-        self._connected = False
-
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
 
     def status(self) -> str:
         mount = "eye-in-hand" if self.T_tcp_cam is not None else "fixed"
@@ -551,8 +540,7 @@ class SimCamera(Camera):
         return self._T_fixed.copy()
 
     def grab(self) -> Frame:
-        if not self._connected:
-            raise DeviceError(f"camera {self.name}", "not connected; call connect()")
+        self._require_connected(f"camera {self.name}")
         rgb = self._w.render(self.name, self.width, self.height, "rgb")
         if self.noise_std > 0:
             noisy = rgb.astype(np.float32) + self._rng.normal(0.0, self.noise_std, rgb.shape).astype(np.float32)
