@@ -93,9 +93,19 @@ async def test_labels_are_stored_beside_the_outcome_and_stats_count_either(tmp_p
         history.query_one("#f-since", Input).value = ""
         await pilot.pause()
         assert runs.row_count == 2
+        # the recipe filter offers the recipes with runs, and a reload keeps the choice
+        recipe_filter = history.query_one("#f-recipe", Select)
+        recipe_filter.value = "quick"  # refused (InvalidSelectValueError) were it not offered
+        await pilot.pause()
+        history.reload()
+        assert recipe_filter.value == "quick" and runs.row_count == 2
+        recipe_filter.value = Select.NULL
+        await pilot.pause()
 
         await pilot.press("4")
         stats = app.screen
+        stats.query_one("#s-recipe", Select).value = "quick"  # offered: the recipe has runs
+        await pilot.pause()
         by_recipe = stats.query_one("#by-recipe", DataTable)
         assert by_recipe.get_row_at(0)[:4] == ["quick", "1/2", "50%", "9%–91%"]
         causes = stats.query_one("#by-cause", DataTable)

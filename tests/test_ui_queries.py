@@ -5,7 +5,7 @@ from __future__ import annotations
 import datetime as dt
 
 from cell.store import Store
-from cell.store.queries import find_runs, stats
+from cell.store.queries import find_runs, recipe_names, stats
 from skills.base import AttemptRecord
 
 
@@ -65,4 +65,13 @@ def test_stats_count_labelled_or_recorded_outcomes(tmp_path):
     today = dt.datetime.now(dt.timezone.utc).date().isoformat()
     assert [(r["day"], r["successes"]) for r in stats(store, by="day", labelled=False)] == [(today, 2)]
     assert [(r["day"], r["successes"]) for r in stats(store, by="day")] == [(today, 1)]
+    store.close()
+
+
+def test_recipe_names_are_those_with_runs_sorted_once_each(tmp_path):
+    store = Store(tmp_path / "x.db")
+    assert recipe_names(store) == []
+    for recipe in ("smoke", "insert", "smoke"):
+        _run(store, recipe, "success")
+    assert recipe_names(store) == ["insert", "smoke"]
     store.close()

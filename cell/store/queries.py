@@ -136,6 +136,11 @@ RUN_LIST_COLUMNS = ("id", "batch", "trial", "recipe", "outcome", "failure_cause"
                     "seed", "trial_seed")
 
 
+def recipe_names(store: Store) -> list[str]:
+    """The names of the recipes that have runs in the log, sorted (what a recipe filter offers)."""
+    return [r[0] for r in store.db.conn.execute("SELECT DISTINCT recipe FROM runs ORDER BY recipe")]
+
+
 def list_runs(store: Store, *, recipe: str | None = None, limit: int = 20) -> list[dict[str, Any]]:
     """The newest runs first (the columns of RUN_LIST_COLUMNS; outcome and cause after labels)."""
     args: list[Any] = []

@@ -1,10 +1,15 @@
-"""Helpers shared by the screens: value formatting for tables."""
+"""Helpers shared by the screens: value formatting for tables, the recipe filter's options."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from rich.text import Text
+from textual.screen import Screen
+from textual.widgets import Select
+
+from cell.store import Store
+from cell.store.queries import recipe_names
 
 OUTCOME_STYLE = {"success": "bold green", "failure": "bold red", "stopped": "yellow", "estopped": "bold magenta",
                  "aborted": "grey50", "running": "cyan"}
@@ -57,3 +62,14 @@ def measurements_text(m: dict[str, Any], limit: int = 4, max_chars: int = 56) ->
 def started_text(iso: str | None) -> str:
     """'2026-12-13T09:41:02.123+00:00' → '2026-12-13 09:41:02' (UTC)."""
     return "-" if not iso else iso[:19].replace("T", " ")
+
+
+def refresh_recipe_options(screen: Screen, select: Select, store: Store) -> None:
+    """Offer in ``select`` the recipes that have runs in ``store``, keeping the current choice while it still
+    has runs. Quietly: no `Select.Changed`, which would make ``screen`` reload again."""
+    names = recipe_names(store)
+    current = select.value
+    with screen.prevent(Select.Changed):
+        select.set_options([(n, n) for n in names])
+        if current is not Select.NULL and current in names:
+            select.value = current

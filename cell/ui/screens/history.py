@@ -18,7 +18,8 @@ from cell.errors import CellError
 from cell.store.migrations import RUN_OUTCOMES
 from cell.ui.widgets import TitleBar
 from cell.ui.messages import LabelSaved
-from cell.ui.screens.common import measurements_text, outcome_text, short_value, started_text
+from cell.ui.screens.common import (measurements_text, outcome_text, refresh_recipe_options, short_value,
+                                    started_text)
 
 
 class AnnotateScreen(ModalScreen[tuple[str, str] | None]):
@@ -133,13 +134,7 @@ class HistoryScreen(Screen):
         from cell.store.queries import find_runs
 
         reader = self.app.reader
-        names = [r[0] for r in reader.db.conn.execute("SELECT DISTINCT recipe FROM runs ORDER BY recipe")]
-        select = self.query_one("#f-recipe", Select)
-        current = select.value
-        with self.prevent(Select.Changed):
-            select.set_options([(n, n) for n in names])
-            if current is not Select.NULL and current in names:
-                select.value = current
+        refresh_recipe_options(self, self.query_one("#f-recipe", Select), reader)
         try:
             filters = self.filters()
         except ValueError as e:

@@ -11,7 +11,7 @@ from textual.containers import Horizontal, VerticalScroll
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Label, Select, Static
 
-from cell.ui.screens.common import pct
+from cell.ui.screens.common import pct, refresh_recipe_options
 from cell.ui.widgets import DayBars, TitleBar, interval_bar
 
 
@@ -54,13 +54,8 @@ class StatsScreen(Screen):
         from cell.store.queries import stats
 
         reader = self.app.reader
-        names = [r[0] for r in reader.db.conn.execute("SELECT DISTINCT recipe FROM runs ORDER BY recipe")]
         select = self.query_one("#s-recipe", Select)
-        current = select.value
-        with self.prevent(Select.Changed):
-            select.set_options([(n, n) for n in names])
-            if current is not Select.NULL and current in names:
-                select.value = current
+        refresh_recipe_options(self, select, reader)
         recipe = None if select.value is Select.NULL else select.value
         self.data = {by: stats(reader, by=by, recipe=recipe, labelled=self.labelled)
                      for by in ("recipe", "skill", "cause", "day")}
