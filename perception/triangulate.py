@@ -242,9 +242,18 @@ def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, 
         if not tri.ok:
             break
         pts = tri.points
+    # Samples whose rays miss each other by more than the tolerance, or that lie behind a camera, are outliers
+    # (a wrong correspondence, another cable in one view): leave them out of the fit.
+    depth_ok = np.ones(len(pts), bool)
+    for v, par in zip(views, params):
+        o_v, d_v = pixel_rays(v.instance.sample(par), v.K, v.T_base_cam, v.dist)
+        depth_ok &= np.einsum("mk,mk->m", pts - o_v, d_v) > 0
+    pts = np.where((depth_ok & (tri.residual_m <= max_residual_m))[:, None], pts, np.nan)
     good = np.isfinite(pts).all(axis=1)
-    if good.sum() < 4:
-        return Shape3D(ok=False, reason="fewer than 4 cable samples could be triangulated")
+    if good.sum() < max(4, n_samples // 2):
+        return Shape3D(ok=False, samples=pts, u=u, residual_m=tri.residual_m,
+                       reason=f"only {int(good.sum())} of {n_samples} cable samples triangulate consistently "
+                              "(different cables in the views?)")
     med = float(np.nanmedian(tri.residual_m))
     if med > max_residual_m:
         return Shape3D(ok=False, samples=pts, u=u, residual_m=tri.residual_m,

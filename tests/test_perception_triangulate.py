@@ -132,5 +132,5 @@ def test_views_of_different_cables_are_refused():
     other = curve + np.array([0.0, 0.08, 0.0])
     Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30)]
     shape = triangulate_cable([_view(curve, Ts[0]), _view(other, Ts[1])], max_residual_m=0.002)
-    assert not shape.ok and "disagree" in shape.reason
+    assert not shape.ok and ("disagree" in shape.reason or "consistently" in shape.reason)
     assert not triangulate_cable([_view(curve, Ts[0])]).ok
