@@ -405,25 +405,28 @@ def describe(node: py_trees.behaviour.Behaviour) -> tuple[str, str | None, str]:
     return kind, (None if node.name == kind else node.name), settings
 
 
+def node_label(node: py_trees.behaviour.Behaviour) -> str:
+    """One line for a node in a text drawing: what it is, its name (quoted) when not the default, its settings
+    — e.g. ``retry "grasp twice" ×2`` or ``move_to pose=home``."""
+    what, name, settings = describe(node)
+    parts = [what]
+    if name:
+        parts.append(json.dumps(name, ensure_ascii=False))
+    if settings:
+        parts.append(settings)
+    return " ".join(parts)
+
+
 def render_text(root: py_trees.behaviour.Behaviour) -> str:
     """The tree as indented unicode text, one node a line, with skill parameters."""
     lines: list[str] = []
 
-    def label(node) -> str:
-        what, name, settings = describe(node)
-        parts = [what]
-        if name:
-            parts.append(json.dumps(name, ensure_ascii=False))
-        if settings:
-            parts.append(settings)
-        return " ".join(parts)
-
     def walk(node, prefix: str, is_last: bool, is_root: bool) -> None:
         if is_root:
-            lines.append(label(node))
+            lines.append(node_label(node))
             child_prefix = ""
         else:
-            lines.append(prefix + ("└── " if is_last else "├── ") + label(node))
+            lines.append(prefix + ("└── " if is_last else "├── ") + node_label(node))
             child_prefix = prefix + ("    " if is_last else "│   ")
         for i, c in enumerate(node.children):
             walk(c, child_prefix, i == len(node.children) - 1, False)

@@ -7,7 +7,6 @@ apart. The running skill's feedback message is shown beside it.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 import py_trees
@@ -15,7 +14,7 @@ from rich.text import Text
 from textual.widget import Widget
 
 from skills.base import node_path
-from skills.builder import describe
+from skills.builder import node_label
 
 #: status value → (symbol, rich style)
 STATUS_STYLE: dict[str, tuple[str, str]] = {
@@ -38,16 +37,6 @@ class TreeRow:
     is_skill: bool
 
 
-def _label(node: py_trees.behaviour.Behaviour) -> str:
-    what, name, settings = describe(node)
-    parts = [what]
-    if name:
-        parts.append(json.dumps(name, ensure_ascii=False))
-    if settings:
-        parts.append(settings)
-    return " ".join(parts)
-
-
 def tree_rows(root: py_trees.behaviour.Behaviour) -> list[TreeRow]:
     """The nodes of ``root`` in drawing order (pre-order) with ├──/└── prefixes."""
     from skills.base import Skill
@@ -56,10 +45,10 @@ def tree_rows(root: py_trees.behaviour.Behaviour) -> list[TreeRow]:
 
     def walk(node, prefix: str, is_last: bool, is_root: bool) -> None:
         if is_root:
-            rows.append(TreeRow(node_path(node), "", _label(node), isinstance(node, Skill)))
+            rows.append(TreeRow(node_path(node), "", node_label(node), isinstance(node, Skill)))
             child_prefix = ""
         else:
-            rows.append(TreeRow(node_path(node), prefix + ("└─ " if is_last else "├─ "), _label(node),
+            rows.append(TreeRow(node_path(node), prefix + ("└─ " if is_last else "├─ "), node_label(node),
                                 isinstance(node, Skill)))
             child_prefix = prefix + ("   " if is_last else "│  ")
         for i, child in enumerate(node.children):
