@@ -390,6 +390,16 @@ def _store(db: str | None):
     return store
 
 
+def _read(db: str | None, query, *args, **kwargs):
+    """Open the run log, run one read query on it (``query(store, *args, **kwargs)``) and close it, also when
+    the query raises."""
+    store = _store(db)
+    try:
+        return query(store, *args, **kwargs)
+    finally:
+        store.close()
+
+
 def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.1f}%"
 
@@ -497,9 +507,7 @@ def runs_cmd(recipe: str | None, limit: int, db: str | None, as_json: bool) -> N
 
     from cell.store.queries import list_runs
 
-    store = _store(db)
-    rows = list_runs(store, recipe=recipe, limit=limit)
-    store.close()
+    rows = _read(db, list_runs, recipe=recipe, limit=limit)
     if as_json:
         click.echo(json.dumps(rows))
         return
@@ -530,9 +538,7 @@ def show_cmd(run_id: int, db: str | None, as_json: bool) -> None:
 
     from cell.store.queries import run_detail
 
-    store = _store(db)
-    d = run_detail(store, run_id)
-    store.close()
+    d = _read(db, run_detail, run_id)
     if as_json:
         click.echo(json.dumps(d))
         return
@@ -604,9 +610,7 @@ def stats_cmd(recipe: str | None, by: str, since: str | None, db: str | None, as
         except ValueError:
             raise click.BadParameter(f"{since!r} is not a date; write YYYY-MM-DD or YYYY-MM-DDTHH:MM",
                                      param_hint="--since") from None
-    store = _store(db)
-    rows = stats(store, by=by, recipe=recipe, since=since)
-    store.close()
+    rows = _read(db, stats, by=by, recipe=recipe, since=since)
     if as_json:
         click.echo(json.dumps(rows))
         return
