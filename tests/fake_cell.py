@@ -137,17 +137,8 @@ class FakeRobot(Robot):
         return False
 
 
-class FakeGripper(Gripper):
-    max_width = 0.05
-
-    def __init__(self, clock: ManualClock, object_width: float | None = None):
-        super().__init__()
-        self.w = 0.0
-        self.target = 0.0
-        self.speed = 0.05
-        self.object_width = object_width
-        self.on_object = False
-        clock.listeners.append(self._step)
+class _AlwaysConnected:
+    """A fake device with no connection to lose: connect/disconnect do nothing, it is always connected."""
 
     def connect(self):
         pass
@@ -158,6 +149,19 @@ class FakeGripper(Gripper):
     @property
     def is_connected(self):
         return True
+
+
+class FakeGripper(_AlwaysConnected, Gripper):
+    max_width = 0.05
+
+    def __init__(self, clock: ManualClock, object_width: float | None = None):
+        super().__init__()
+        self.w = 0.0
+        self.target = 0.0
+        self.speed = 0.05
+        self.object_width = object_width
+        self.on_object = False
+        clock.listeners.append(self._step)
 
     def activate(self):
         pass
@@ -186,21 +190,11 @@ class FakeGripper(Gripper):
         return self.on_object
 
 
-class FakeCamera(Camera):
+class FakeCamera(_AlwaysConnected, Camera):
     def __init__(self, name: str, clock: ManualClock, size=(48, 32), fail: bool = False, estop: bool = False):
         super().__init__(name)
         self.clock, self.size, self.fail, self.estop = clock, size, fail, estop
         self.grabs = 0
-
-    def connect(self):
-        pass
-
-    def disconnect(self):
-        pass
-
-    @property
-    def is_connected(self):
-        return True
 
     def grab(self) -> Frame:
         if self.estop:
