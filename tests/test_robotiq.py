@@ -12,7 +12,7 @@ from cell.config import CellConfig, DeviceSpec
 from cell.devices import robotiq
 from cell.devices.robotiq import RobotiqConfig, RobotiqGripper
 from cell.errors import ConfigError, DeviceError, DeviceTimeout, SafetyError
-from fixtures.fake_ur import fake_ur  # noqa: F401 (fixture)
+from fixtures.fake_ur import eventually, fake_ur  # noqa: F401 (fixture)
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -28,10 +28,7 @@ def gripper(fake_ur):
 
 
 def wait_done(g, timeout=3.0):
-    t_end = time.monotonic() + timeout
-    while not g.motion_done():
-        assert time.monotonic() < t_end, "gripper move did not finish"
-        time.sleep(0.01)
+    eventually(g.motion_done, timeout, "gripper move did not finish", poll_s=0.01)
 
 
 def test_activate_open_close_and_width(gripper, fake_ur):

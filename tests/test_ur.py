@@ -21,26 +21,15 @@ from cell.errors import ConfigError, DeviceError, DeviceTimeout, EmergencyStop, 
 from cell.geometry import pose_error
 from cell.kinematics import fk_pose
 from cell.sim.fake_ur.arm import HOME_Q
-from fixtures.fake_ur import fake_ur, make_robot, robot, ur_robot  # noqa: F401 (fixtures)
+from fixtures.fake_ur import eventually, fake_ur, make_robot, robot, ur_robot  # noqa: F401 (fixtures)
 from fixtures.silent_listener import silent_listener as listen_silently
 from skills.base import Skill
 
 pytestmark = pytest.mark.timeout(60)
 
 
-def eventually(condition, timeout=1.0):
-    """Poll ``condition`` until true (the fake runs in another process: give it a moment)."""
-    t_end = time.monotonic() + timeout
-    while not condition():
-        assert time.monotonic() < t_end, "condition not met in time"
-        time.sleep(0.005)
-
-
 def wait_done(r, timeout=5.0):
-    t_end = time.monotonic() + timeout
-    while not r.motion_done():
-        assert time.monotonic() < t_end, "motion did not finish"
-        time.sleep(0.005)
+    eventually(r.motion_done, timeout, "motion did not finish")
 
 
 def test_connects_and_reads_pose_joints_and_status(robot, fake_ur):
