@@ -50,6 +50,8 @@ async def test_labels_are_stored_beside_the_outcome_and_stats_count_either(tmp_p
         assert [(l["outcome"], l["attempt"]) for l in labels] == [("failure", None)]
         assert app.reader.run(first)["outcome"] == "success"  # the original stays
         assert str(runs.get_row_at(1)[3]) == "failure ✎ (was success)"
+        assert f"run {first}: labelled failure (the recorded success is kept)" in \
+            [n.message for n in app._notifications]
         assert "label ✎ failure" in history.query_one("#run-summary", Static).render().plain
 
         await pilot.press("a")  # annotate the cause
@@ -62,6 +64,7 @@ async def test_labels_are_stored_beside_the_outcome_and_stats_count_either(tmp_p
         labels = run_detail(app.reader, first)["labels"]
         assert [(l["outcome"], l["cause"]) for l in labels] == [("failure", None), (None, "wire_not_secured")]
         assert str(runs.get_row_at(1)[4]) == "wire_not_secured"
+        assert f"run {first}: cause labelled wire_not_secured" in [n.message for n in app._notifications]
 
         # an attempt's outcome: focus the attempts table, highlight the second (the wait), mark it wrong
         attempts = history.query_one("#detail-attempts", DataTable)
@@ -75,6 +78,8 @@ async def test_labels_are_stored_beside_the_outcome_and_stats_count_either(tmp_p
         [attempt_label] = [l for l in run_detail(app.reader, first)["labels"] if l["attempt"] is not None]
         assert (attempt_label["attempt"], attempt_label["outcome"]) == (wait_attempt["id"], "failure")
         assert str(attempts.get_row_at(1)[2]) == "failure ✎ (was success)"
+        assert "attempt 2 (wait): labelled failure (the recorded success is kept)" in \
+            [n.message for n in app._notifications]
         assert str(attempts.get_row_at(0)[2]) == "success"  # the capture attempt is untouched
         assert len([l for l in run_detail(app.reader, first)["labels"] if l["attempt"] is None]) == 2
 

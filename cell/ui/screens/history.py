@@ -22,6 +22,11 @@ from cell.ui.screens.common import (measurements_text, outcome_text, refresh_rec
                                     started_text)
 
 
+def _target_name(kind: str, target: dict) -> str:
+    """How a notification names what a label is for: 'run 12' or 'attempt 3 (grasp)'."""
+    return f"run {target['id']}" if kind == "run" else f"attempt {target['seq']} ({target['skill']})"
+
+
 class AnnotateScreen(ModalScreen[tuple[str, str] | None]):
     """Ask for a failure cause and a note; dismisses with (cause, note) or None (cancel / escape)."""
 
@@ -263,7 +268,7 @@ class HistoryScreen(Screen):
         if found is None:
             return
         kind, target = found
-        what = f"run {target['id']}" if kind == "run" else f"attempt {target['seq']} ({target['skill']})"
+        what = _target_name(kind, target)
         if target["outcome"] not in ("success", "failure"):
             self.notify(f"{what} ended {target['outcome']}: only a success or a failure can be relabelled",
                         severity="warning")
@@ -280,7 +285,7 @@ class HistoryScreen(Screen):
         if found is None:
             return
         kind, target = found
-        what = f"run {target['id']}" if kind == "run" else f"attempt {target['seq']} ({target['skill']})"
+        what = _target_name(kind, target)
         cause = target["failure_cause"] if kind == "run" else target["cause"]
 
         def done(result: tuple[str, str] | None) -> None:
