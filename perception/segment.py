@@ -5,7 +5,8 @@ image (None, wrong shape or dtype, empty, constant colour such as all-white, NaN
 
 - Learned: the compact U-Net trained by `cell train segmentation` on procedural scenes (+ sim renders). It runs at
   a working resolution whose longer side is `work_side` px (320 for a 640×480 photo: cables 3–10 px wide there,
-  as in training) and its probability map is resized back bilinearly before the 0.5 threshold.
+  as in training) and at half of it; the probability maps are resized back bilinearly, the per-pixel maximum
+  thresholded at 0.5.
 - Classical: for plain backgrounds. The background is estimated by a median filter wider than any cable, and a
   pixel is foreground when its colour (Lab) is far from that background; the threshold adapts to the image (Otsu
   on the distance, floored); parts wider than any cable are cut away (`remove_thick`: a gripper or a connector
@@ -120,11 +121,14 @@ class LearnedSegmenter:
 
     model: a `models.CableUNet` (or None → the weights shipped with the package). work_side: the working
     resolution's longer side in px. threshold: probability for foreground. threads: torch CPU threads.
+    scales: working resolutions as factors of `work_side`; the probability is the maximum over them. The
+    network is most reliable on cables 2–6 px wide, so the half-resolution pass (+25 % compute) catches wide
+    cables (close-ups, high-resolution photos) that the full pass misses.
     The model is passed in (no global state); loading the default weights happens once per instance.
     """
 
     def __init__(self, model: Any = None, work_side: int = 320, threshold: float = 0.5, threads: int | None = None,
-                 min_area_px: int = 40):
+                 min_area_px: int = 40, scales: tuple[float, ...] = (1.0, 0.5)):
         import torch
 
         if model is None:
@@ -137,6 +141,7 @@ class LearnedSegmenter:
         self.work_side = int(work_side)
         self.threshold = float(threshold)
         self.min_area_px = int(min_area_px)
+        self.scales = tuple(float(f) for f in scales)
         if threads:
             torch.set_num_threads(int(threads))
 
@@ -148,14 +153,16 @@ class LearnedSegmenter:
         if reason:
             return SegmentationResult.failure(reason, "learned")
         h, w = rgb.shape[:2]
-        scale = self.work_side / max(h, w)
-        sw, sh = max(16, int(round(w * scale))), max(16, int(round(h * scale)))
-        small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA)
-        x = torch.from_numpy(np.ascontiguousarray(small)).permute(2, 0, 1)[None].float().div_(255.0)
-        with torch.inference_mode():
-            logits = self.model(x)[0, 0].numpy()
-        prob_small = 1.0 / (1.0 + np.exp(-logits))
-        prob = cv2.resize(prob_small, (w, h), interpolation=cv2.INTER_LINEAR)
+        prob = np.zeros((h, w), np.float32)
+        for factor in self.scales:
+            scale = self.work_side * factor / max(h, w)
+            sw, sh = max(16, int(round(w * scale))), max(16, int(round(h * scale)))
+            small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA)
+            x = torch.from_numpy(np.ascontiguousarray(small)).permute(2, 0, 1)[None].float().div_(255.0)
+            with torch.inference_mode():
+                logits = self.model(x)[0, 0].numpy()
+            prob_small = (1.0 / (1.0 + np.exp(-logits))).astype(np.float32)
+            np.maximum(prob, cv2.resize(prob_small, (w, h), interpolation=cv2.INTER_LINEAR), out=prob)
         mask = (prob > self.threshold).astype(np.uint8) * 255
         mask = _clean(mask, self.min_area_px, min_elongation=0.0)
         return SegmentationResult(ok=True, mask=mask, method="learned", probability=prob.astype(np.float32),
