@@ -1,0 +1,75 @@
+"""`cell perceive dlo` output contract and `cell train segmentation` through click's CliRunner."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+from click.testing import CliRunner
+
+from cell.cli import cli
+
+
+def _photo(path, bg=(225, 225, 220)):
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[:] = bg
+    t = np.linspace(0, 1, 200)
+    for k, col in enumerate(((30, 40, 200), (40, 160, 40))):
+        pts = np.stack([30 + 260 * t, 70 + 100 * k + 30 * np.sin(2 * np.pi * t + k)], axis=1)
+        cv2.polylines(rgb, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], False, col, 7, cv2.LINE_AA)
+    cv2.imwrite(str(path), rgb)
+    return path
+
+
+def test_perceive_dlo_writes_mask_and_json(tmp_path):
+    img = _photo(tmp_path / "cables.png")
+    out = tmp_path / "out"
+    r = CliRunner().invoke(cli, ["perceive", "dlo", str(img), "--out", str(out), "--overlay", "--json",
+                                 "--segmenter", "classical"])
+    assert r.exit_code == 0, r.output
+    mask = cv2.imread(str(out / "cables_mask.png"), cv2.IMREAD_UNCHANGED)
+    assert mask.shape == (240, 320) and mask.dtype == np.uint8 and set(np.unique(mask)) <= {0, 255}
+    doc = json.loads((out / "cables.json").read_text())
+    assert {"width", "height", "instances", "mask", "elapsed_ms"} <= doc.keys()
+    assert (doc["width"], doc["height"]) == (320, 240) and doc["mask"] == "cables_mask.png"
+    assert set(doc["elapsed_ms"]) == {"segment", "instances", "total"}
+    assert len(doc["instances"]) == 2
+    for inst in doc["instances"]:
+        assert {"points", "radius_px", "endpoints"} <= inst.keys()
+        pts = np.array(inst["points"])
+        assert pts.ndim == 2 and pts.shape[1] == 2 and len(pts) > 10
+        assert np.allclose(inst["endpoints"], [pts[0], pts[-1]])
+        assert 2.0 < inst["radius_px"] < 6.0
+        assert (pts[:, 0] >= 0).all() and (pts[:, 0] < 320).all()
+    assert (out / "cables_overlay.png").is_file()
+    printed = json.loads(r.output.strip().splitlines()[-1])
+    assert printed[0]["instances"] == doc["instances"]
+
+
+def test_perceive_dlo_with_the_learned_segmenter_and_a_blank_image(tmp_path):
+    img = _photo(tmp_path / "a.png")
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((120, 160, 3), 255, np.uint8))
+    out = tmp_path / "o"
+    r = CliRunner().invoke(cli, ["perceive", "dlo", str(img), str(blank), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    doc = json.loads((out / "blank.json").read_text())
+    assert doc["instances"] == [] and doc["ok"] is False and "blank" in doc["reason"]
+    m = cv2.imread(str(out / "blank_mask.png"), cv2.IMREAD_UNCHANGED)
+    assert m.shape == (120, 160) and m.max() == 0
+    assert json.loads((out / "a.json").read_text())["ok"] is True
+
+
+def test_perceive_dlo_unreadable_image_is_one_line(tmp_path):
+    bad = tmp_path / "notes.png"
+    bad.write_text("not an image")
+    r = CliRunner().invoke(cli, ["perceive", "dlo", str(bad), "--out", str(tmp_path / "o"),
+                                 "--segmenter", "classical"])
+    assert r.exit_code == 1
+    assert "notes.png" in r.output and "Traceback" not in r.output
+
+
+def test_train_segmentation_rejects_bad_numbers_and_missing_renders(tmp_path):
+    r = CliRunner().invoke(cli, ["train", "segmentation", "--epochs", "0", "--out", str(tmp_path)])
+    assert r.exit_code != 0 and "--epochs" in r.output

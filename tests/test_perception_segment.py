@@ -1,0 +1,102 @@
+"""perception.segment: bad images give reasons; both segmenters find a drawn cable."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from models.synth import sample_for_index
+from models.unet import CableUNet
+from perception.segment import LearnedSegmenter, check_image, segment, segment_classical
+
+
+def _scene(bg=(235, 235, 230), colour=(200, 40, 30), width=9):
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[:] = bg
+    rng = np.random.default_rng(0)
+    rgb = np.clip(rgb.astype(int) + rng.normal(0, 3, rgb.shape), 0, 255).astype(np.uint8)
+    t = np.linspace(0, 1, 200)
+    pts = np.stack([30 + 260 * t, 120 + 60 * np.sin(2 * np.pi * t)], axis=1)
+    gt = np.zeros((240, 320), np.uint8)
+    poly = np.round(pts).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(rgb, [poly], False, colour, width, cv2.LINE_AA)
+    cv2.polylines(gt, [poly], False, 1, width)
+    return rgb, gt.astype(bool)
+
+
+def _iou(mask, gt):
+    m = mask > 0
+    return (m & gt).sum() / (m | gt).sum()
+
+
+@pytest.mark.parametrize(
+    "image, words",
+    [
+        (None, "no image"),
+        (np.zeros((0, 0, 3), np.uint8), "empty"),
+        (np.full((240, 320, 3), 255, np.uint8), "blank"),
+        (np.zeros((240, 320, 3), np.float32), "dtype"),
+        (np.full((240, 320, 3), np.nan, np.float32), "NaN"),
+        (np.zeros((240, 320), np.uint8), "shape"),
+        ("image.png", "numpy array"),
+    ],
+)
+def test_bad_images_give_failures_with_reasons(image, words):
+    assert words in check_image(image)
+    for method in ("classical", "learned"):
+        seg = LearnedSegmenter(CableUNet((4, 8))) if method == "learned" else None
+        res = segment(image, method=method, segmenter=seg)
+        assert not res.ok and words in res.reason and res.mask is None
+
+
+def test_unknown_method_is_a_failure():
+    res = segment(_scene()[0], method="magic")
+    assert not res.ok and "magic" in res.reason
+
+
+def test_classical_segmenter_on_a_plain_background():
+    for bg, colour in (((235, 235, 230), (200, 40, 30)), ((60, 60, 70), (240, 220, 40)), ((180, 140, 90), (20, 20, 120))):
+        rgb, gt = _scene(bg, colour)
+        res = segment_classical(rgb)
+        assert res.ok and res.mask.shape == gt.shape and res.mask.dtype == np.uint8
+        assert set(np.unique(res.mask)) <= {0, 255}
+        assert _iou(res.mask, gt) > 0.7
+
+
+def test_learned_segmenter_with_the_shipped_weights():
+    seg = LearnedSegmenter()
+    assert seg.meta.get("val_iou", 0) > 0.4  # trained weights record their validation IoU (random: ≈ 0.05)
+    rgb, gt = _scene()
+    res = seg(rgb)
+    assert res.ok and res.mask.shape == gt.shape and set(np.unique(res.mask)) <= {0, 255}
+    assert _iou(res.mask, gt) > 0.6
+    assert res.probability.shape == gt.shape and 0 <= res.probability.min() <= res.probability.max() <= 1
+    # A held-out procedural scene at the working scale (upsampled ×2 as a photo would be).
+    s = sample_for_index(12345, 7, 240, 320)
+    big = cv2.resize(s.rgb, (640, 480), interpolation=cv2.INTER_LINEAR)
+    gt2 = cv2.resize(s.mask, (640, 480), interpolation=cv2.INTER_NEAREST).astype(bool)
+    res2 = seg(big)
+    assert res2.ok and res2.mask.shape == (480, 640)
+    if gt2.any():
+        assert _iou(res2.mask, gt2) > 0.4
+
+
+def test_a_scene_without_cables_gives_an_empty_mask_not_an_error():
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[:] = (200, 200, 200)
+    rgb[100:140, 100:200] = (40, 40, 160)  # a blob, not a cable
+    res = segment_classical(rgb)
+    assert res.ok and res.mask.max() == 0
+
+
+def test_remove_thick_cuts_a_blob_off_a_cable():
+    from perception.segment import remove_thick
+
+    m = np.zeros((200, 300), np.uint8)
+    cv2.line(m, (10, 100), (290, 100), 255, 7)  # a cable, 7 px wide
+    cv2.rectangle(m, (120, 70), (180, 130), 255, -1)  # a 60 px gripper on top of it
+    out = remove_thick(m, max_width_px=20)
+    assert out[70:131, 120:181].max() == 0  # the blob is gone
+    assert out[100, 20] == 255 and out[100, 280] == 255  # the cable on both sides stays
+    assert np.array_equal(remove_thick(out, 20), out)  # nothing thick left: unchanged
