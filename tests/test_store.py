@@ -223,3 +223,19 @@ def test_events_in_multi_row_chunks_keep_every_row_in_order(tmp_path):
     assert got == rows
     store.add_events([])  # nothing to write is fine
     store.close()
+
+
+def test_a_failed_write_leaves_none_of_its_rows_and_the_store_usable(tmp_path):
+    store = Store(tmp_path / "x.db")
+    rid = _run(store, outcome="running")
+    good = [(rid, i, i * 0.02, "root", "RUNNING", None) for i in range(1200)]  # the bad row is in the 3rd chunk
+    with pytest.raises(sqlite3.IntegrityError):
+        store.add_events([*good, (rid, 1200, 24.0, "root", None, None)])  # status is NOT NULL
+    assert store.db.conn.execute("SELECT COUNT(*) FROM events").fetchone()[0] == 0
+    with pytest.raises(sqlite3.IntegrityError):  # the attempt's second artifact has no kind
+        store.add_attempt(rid, 1, _attempt(artifacts=[("rgb", "/x/a.png"), (None, "/x/b.png")]))
+    assert store.db.conn.execute("SELECT COUNT(*) FROM attempts").fetchone()[0] == 0
+    assert store.db.conn.execute("SELECT COUNT(*) FROM artifacts").fetchone()[0] == 0
+    store.add_events(good[:3])  # no transaction was left open
+    assert store.db.conn.execute("SELECT COUNT(*) FROM events").fetchone()[0] == 3
+    store.close()

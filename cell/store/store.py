@@ -20,7 +20,8 @@ import sqlite3
 import subprocess
 import queue
 import threading
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from functools import lru_cache
 from itertools import chain
 from pathlib import Path
@@ -178,6 +179,20 @@ class Store:
         with self._lock:
             return self.db.conn.execute(sql, params)
 
+    @contextmanager
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction under the store's lock: COMMIT when the block ends, ROLLBACK (and the error
+        goes on) when it raises — so a crash mid-way leaves none of the block's rows."""
+        with self._lock:
+            conn = self.db.conn
+            conn.execute("BEGIN")
+            try:
+                yield conn
+                conn.execute("COMMIT")
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+
     # --- crash recovery --------------------------------------------------------------------------
     def mark_dead_runs_aborted(self) -> list[int]:
         """Mark ``running`` runs of this host whose process is gone as ``aborted``; returns their ids.
@@ -232,25 +247,18 @@ class Store:
         """Insert a finished `skills.base.AttemptRecord` and its artifacts (one transaction); returns its id."""
         wall = _dt.datetime.fromtimestamp(record.wall_started, _dt.timezone.utc).isoformat(timespec="milliseconds")
         duration = None if record.ended is None else record.ended - record.started
-        with self._lock:
-            conn = self.db.conn
-            conn.execute("BEGIN")
-            try:
-                cur = conn.execute(
-                    "INSERT INTO attempts (run, seq, skill, node_path, params_json, started, t_start, t_end,"
-                    " duration_s, outcome, cause, message, measurements_json)"
-                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                    (run_id, seq, record.skill, record.node_path, _json(record.params), wall, _r6(record.started),
-                     _r6(record.ended), _r6(duration), record.outcome or "failure", record.cause,
-                     record.message or None,
-                     _json(record.measurements)))
-                attempt_id = int(cur.lastrowid)
-                conn.executemany("INSERT INTO artifacts (run, attempt, kind, path) VALUES (?, ?, ?, ?)",
-                                 [(run_id, attempt_id, kind, str(path)) for kind, path in record.artifacts])
-                conn.execute("COMMIT")
-            except BaseException:
-                conn.execute("ROLLBACK")
-                raise
+        with self._transaction() as conn:
+            cur = conn.execute(
+                "INSERT INTO attempts (run, seq, skill, node_path, params_json, started, t_start, t_end,"
+                " duration_s, outcome, cause, message, measurements_json)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (run_id, seq, record.skill, record.node_path, _json(record.params), wall, _r6(record.started),
+                 _r6(record.ended), _r6(duration), record.outcome or "failure", record.cause,
+                 record.message or None,
+                 _json(record.measurements)))
+            attempt_id = int(cur.lastrowid)
+            conn.executemany("INSERT INTO artifacts (run, attempt, kind, path) VALUES (?, ?, ?, ?)",
+                             [(run_id, attempt_id, kind, str(path)) for kind, path in record.artifacts])
         return attempt_id
 
     def add_artifact(self, run_id: int, kind: str, path: str | Path, attempt_id: int | None = None) -> int:
@@ -265,17 +273,10 @@ class Store:
         step (and one GIL release) per chunk instead of per row — about 30 % less CPU than executemany.
         """
         rows = list(rows)
-        with self._lock:
-            conn = self.db.conn
-            conn.execute("BEGIN")
-            try:
-                for k in range(0, len(rows), _EVENT_CHUNK):
-                    part = rows[k:k + _EVENT_CHUNK]
-                    conn.execute(_events_insert(len(part)), list(chain.from_iterable(part)))
-                conn.execute("COMMIT")
-            except BaseException:
-                conn.execute("ROLLBACK")
-                raise
+        with self._transaction() as conn:
+            for k in range(0, len(rows), _EVENT_CHUNK):
+                part = rows[k:k + _EVENT_CHUNK]
+                conn.execute(_events_insert(len(part)), list(chain.from_iterable(part)))
 
     # --- operator labels ---------------------------------------------------------------------------
     def add_label(self, *, run: int | None = None, attempt: int | None = None, outcome: str | None = None,
