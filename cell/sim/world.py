@@ -22,7 +22,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 
 from cell.errors import ConfigError, DeviceError  # noqa: E402
-from cell.sim.parts import quat_wxyz  # noqa: E402
 from cell.sim.parts.gripper import FINGER_GEOMS, HAND_GEOMS, PREFIX as GRIPPER  # noqa: E402
 from cell.sim.parts.terminal import body_name as terminal_body  # noqa: E402
 from cell.sim.randomize import SceneSample  # noqa: E402
@@ -109,28 +108,11 @@ class World:
         """Actual TCP pose T_base_tcp (the hand body's frame is the TCP)."""
         return self.body_T(self.hand_body)
 
-    def hand_velocity(self) -> np.ndarray:
-        """[vx, vy, vz, wx, wy, wz] of the hand in the base frame (m/s, rad/s)."""
-        v = np.zeros(6)
-        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, self.hand_body, v, 0)
-        return np.concatenate([v[3:], v[:3]])
-
-    def set_target(self, T: np.ndarray) -> None:
-        """Move the mocap target (commanded TCP pose)."""
-        self.data.mocap_pos[self.mocap] = T[:3, 3]
-        self.data.mocap_quat[self.mocap] = quat_wxyz(T[:3, :3])
-
     def set_target_quat(self, pos: np.ndarray, quat_wxyz: np.ndarray) -> None:
         self.data.mocap_pos[self.mocap] = pos
         self.data.mocap_quat[self.mocap] = quat_wxyz
 
     # --- contacts -----------------------------------------------------------------------------
-    def _contact_force_world(self, i: int) -> np.ndarray:
-        f6 = np.zeros(6)
-        mujoco.mj_contactForce(self.model, self.data, i, f6)
-        frame = self.data.contact[i].frame.reshape(3, 3)
-        return frame.T @ f6[:3]  # force on geom2 (the normal points from geom1 to geom2)
-
     def _hand_contact_ids(self) -> tuple[np.ndarray, np.ndarray]:
         """Indices of contacts that touch the hand (fingers, palm), and +1/−1: whether the hand's geom is geom2
         (the force on it is then +F)."""
@@ -193,10 +175,6 @@ class World:
         fid = self.flex_ids[cable]
         adr, num = int(self.model.flex_vertadr[fid]), int(self.model.flex_vertnum[fid])
         return self.data.flexvert_xpos[adr:adr + num].copy()
-
-    def cable_vertex_body(self, cable: str, index: int) -> int:
-        n = len(self.info.rest_shapes[cable])
-        return self.model.body(f"{cable}_{index % n}").id
 
     # --- terminals ----------------------------------------------------------------------------
     def hole_T(self, terminal: str) -> np.ndarray:
