@@ -261,11 +261,6 @@ class Store:
                              [(run_id, attempt_id, kind, str(path)) for kind, path in record.artifacts])
         return attempt_id
 
-    def add_artifact(self, run_id: int, kind: str, path: str | Path, attempt_id: int | None = None) -> int:
-        cur = self._write("INSERT INTO artifacts (run, attempt, kind, path) VALUES (?, ?, ?, ?)",
-                          (run_id, attempt_id, kind, str(path)))
-        return int(cur.lastrowid)
-
     def add_events(self, rows: Iterable[tuple[int, int, float, str, str, str | None]]) -> None:
         """Insert events ``(run, tick, t, node, status, message)`` in one transaction.
 
