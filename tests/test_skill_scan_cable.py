@@ -48,3 +48,18 @@ def test_views_without_a_baseline_do_not_triangulate(cell):
     status, rec = run_skill(cell, "scan_cable", {"views": 2, "baseline": 0.0005})
     assert status == Status.FAILURE
     assert rec.cause == "shape_not_found", rec.message
+
+
+def test_the_rule_picks_the_target_among_two_wires():
+    c = open_cell(overrides={"sim": {"cable_count": 2}})
+    try:
+        tips = {name: c.truth.centreline(name)[-1] for name in c.truth.cables}
+        assert len(tips) == 2
+        scan(c, colour=[0.10, 0.35, 0.90])  # the second wire is blue
+        model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
+        assert np.linalg.norm(model.tip - tips["cable1"]) < 0.004
+        scan(c, rule="nearest", expected_tip=tips["cable0"].tolist())
+        model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
+        assert np.linalg.norm(model.tip - tips["cable0"]) < 0.004
+    finally:
+        c.close()
