@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import py_trees
 
-from cell.geometry import inv, pose_to_T, T_to_pose
+from cell.geometry import inv, T_to_pose
 from perception.dlo import DloParams, extract_instances
 from perception.segment import segment
 from perception.types import CableInstance, DloResult, Shape3D
@@ -205,11 +205,8 @@ def insertion_gripper_T(T_base_hole: np.ndarray, tip_g: TipInGripper, s: float, 
     return T
 
 
-def T_base_tcp(robot) -> np.ndarray:
-    return pose_to_T(robot.tcp_pose())
-
-
 def to_gripper(T_base_g: np.ndarray, p_base: np.ndarray) -> np.ndarray:
+    """A base-frame point (m) in the gripper frame."""
     return (inv(T_base_g) @ np.r_[p_base, 1.0])[:3]
 
 

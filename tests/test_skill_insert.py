@@ -49,3 +49,24 @@ def test_insert_without_a_grasp_and_an_unknown_hole():
         assert "hole_terminal_9" in rec.message
     finally:
         c.close()
+
+
+@pytest.mark.parametrize("direction", [(1.0, 0.2, -0.1), (1.0, -0.35, 0.05), (0.9, 0.0, 0.3)])
+def test_eqs_5_and_6_put_the_measured_tip_on_the_hole_axis(direction):
+    import numpy as np
+
+    from cell.geometry import pose_to_T
+    from skills._dlo import TipInGripper, correction_angles, insertion_gripper_T, rot_y, rot_z
+
+    t = np.asarray(direction) / np.linalg.norm(direction)
+    alpha, beta = correction_angles(t)
+    np.testing.assert_allclose(rot_z(alpha) @ rot_y(beta) @ t, [1.0, 0.0, 0.0], atol=1e-12)
+    T_hole = pose_to_T([0.36, -0.10, 0.03, 2.221441, 0.0, 2.221441])
+    tip = TipInGripper(position=np.array([0.031, 0.004, -0.002]), direction=t)
+    for s in (-0.015, 0.0, 0.009):
+        T = insertion_gripper_T(T_hole, tip, s, rotate=True)
+        np.testing.assert_allclose(T[:3, :3] @ tip.position + T[:3, 3], T_hole[:3, 3] + s * T_hole[:3, 2], atol=1e-12)
+        np.testing.assert_allclose(T[:3, :3] @ t, T_hole[:3, 2], atol=1e-12)  # the tip points into the hole
+        T0 = insertion_gripper_T(T_hole, tip, s, rotate=False)  # position only: tip on the axis, gripper nominal
+        np.testing.assert_allclose(T0[:3, :3], np.diag([1.0, -1.0, -1.0]), atol=1e-6)
+        np.testing.assert_allclose(T0[:3, :3] @ tip.position + T0[:3, 3], T_hole[:3, 3] + s * T_hole[:3, 2], atol=1e-12)
