@@ -43,7 +43,7 @@ from perception.tip import gripper_camera_correction, grasped_instance, select_t
 from perception.triangulate import View, project_points, triangulate_cable  # noqa: E402
 
 DEV = ROOT.parent / "shared" / "data" / "cables_real_dev"
-console = Console()
+console = Console(width=150)
 
 
 # --- accuracy against 2D ground truth ---------------------------------------------------------------
@@ -188,7 +188,7 @@ def _look_down(x, y, z, yaw=0.0, tilt=(0.0, 0.0)):
 
 def random_cable_3d(rng, length=None, n=400):
     """A smooth cable lying near a table at z ≈ 0: a planar random-curvature walk + a gentle lift (m)."""
-    length = length or rng.uniform(0.16, 0.26)
+    length = length or rng.uniform(0.10, 0.16)  # fits the footprint of every view (0.21 m × 0.28 m at 0.25 m)
     s = np.linspace(0, length, n)
     k = np.convolve(rng.normal(0, 12, n), np.ones(60) / 60, mode="same") + rng.normal(0, 4)
     heading = rng.uniform(0, 2 * np.pi) + np.cumsum(k) * (s[1] - s[0])
@@ -220,10 +220,18 @@ def render_view(curve, T_base_cam, K, rng, diameter=0.002, size=(480, 640)):
     cv2.fillPoly(alpha, [tube_polygon(px, width_px)], 1.0, cv2.LINE_AA, 4)
     img = bg * (1 - alpha[..., None]) + colour * alpha[..., None]
     rgb = _degrade(np.random.default_rng(rng.integers(1 << 30)), img)
+    render_view.last_mask = (alpha > 0.5).astype(np.uint8) * 255  # the exact mask, for the "truth" rows
     return rgb, px
 
 
-def bench_shape3d(segmenter, trials=20, seed=5):
+def _perceive(rgb, segmenter, truth_mask=None):
+    """The pipeline under test: the learned/classical segmenter, or (segmenter == "truth") the exact mask."""
+    if isinstance(segmenter, str) and segmenter == "truth":
+        return extract_instances(truth_mask, rgb)
+    return perceive_dlo(rgb, segmenter=segmenter, method="learned" if segmenter is not None else "classical")
+
+
+def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
     rng = np.random.default_rng(seed)
     rows = []
     for n_views in (3, 5):
@@ -233,11 +241,11 @@ def bench_shape3d(segmenter, trials=20, seed=5):
             height = rng.uniform(0.25, 0.35)
             views = []
             for v in range(n_views):
-                off = rng.uniform(-0.03, 0.03, 2) if v else np.zeros(2)
+                off = rng.uniform(-baseline, baseline, 2) if v else np.zeros(2)
                 T = _look_down(off[0], off[1], height + rng.uniform(-0.02, 0.02), yaw=rng.uniform(-0.2, 0.2),
                                tilt=tuple(rng.uniform(-0.08, 0.08, 2)))
                 rgb, _ = render_view(curve, T, K640, rng)
-                r = perceive_dlo(rgb, segmenter=segmenter, method="learned" if segmenter else "classical")
+                r = _perceive(rgb, segmenter, render_view.last_mask)
                 if not r.ok or not r.instances:
                     continue
                 views.append(View(r.instances[0], K640, T))
@@ -252,7 +260,9 @@ def bench_shape3d(segmenter, trials=20, seed=5):
                  np.linalg.norm(est[[0, -1]] - curve[[-1, 0]], axis=1).max()]
             ends.append(min(e))
         rows.append((n_views, errs, fails, ends))
-    t = Table(title=f"3D shape from gripper-camera views at 0.25–0.35 m ({trials} random cables each)")
+    name = segmenter if isinstance(segmenter, str) else ("learned" if segmenter is not None else "classical")
+    t = Table(title=f"3D shape from gripper-camera views at 0.25–0.35 m, baselines up to ±{baseline * 100:.0f} cm "
+                    f"({trials} random cables each, {name} mask)")
     for c in ("views", "RMS error mm (mean)", "RMS error mm (median)", "endpoint error mm (median)", "failures"):
         t.add_column(c)
     for n_views, errs, fails, ends in rows:
@@ -279,7 +289,7 @@ def bench_tip(segmenter, trials=30, seed=9):
     T_grip_cam[:3, 3] = [0.0, 0.0, -depth]
     err = {k: [] for k in ("pos", "xy", "xy_fixed", "z", "dir")}
     fails = 0
-    method = "learned" if segmenter else "classical"
+    method = segmenter if isinstance(segmenter, str) else ("learned" if segmenter is not None else "classical")
     for _ in track(range(trials), description="tip", console=console):
         length = rng.uniform(0.03, 0.045)
         yaw = rng.uniform(-0.25, 0.25)  # heading of the wire in the x–y plane
@@ -296,7 +306,7 @@ def bench_tip(segmenter, trials=30, seed=9):
         # Gripper camera: pinhole render of the part outside the fingers (the first 4 mm are hidden).
         visible = curve_g[s > 0.004]
         rgb, _ = render_view(visible, T_grip_cam, K640, rng, diameter=0.002)
-        r = perceive_dlo(rgb, segmenter=segmenter, method=method)
+        r = _perceive(rgb, segmenter, render_view.last_mask)
         # The grasped wire is the instance that starts at the fingers (a fixed pixel for the gripper camera).
         fingers_px = project_points(start[None] + [0.004, 0, 0], K640, T_grip_cam)[0]
         k = grasped_instance(r.instances, fingers_px) if r.ok else None
@@ -307,8 +317,10 @@ def bench_tip(segmenter, trials=30, seed=9):
         side = _background(rng, 480, 640)
         cv2.fillPoly(side, [tube_polygon(side_px, 0.002 * spx)], tuple(float(v) for v in rng.uniform(30, 230, 3)),
                      cv2.LINE_AA, 4)
+        side_mask = np.zeros((480, 640), np.uint8)
+        cv2.fillPoly(side_mask, [tube_polygon(side_px, 0.002 * spx)], 255, cv2.LINE_8, 4)
         side_rgb = _degrade(np.random.default_rng(rng.integers(1 << 30)), side)
-        rs = perceive_dlo(side_rgb, segmenter=segmenter, method=method)
+        rs = _perceive(side_rgb, segmenter, side_mask)
         ks = grasped_instance(rs.instances, side_px[0], max_dist_px=60.0) if rs.ok else None
         stip = select_tip(rs.instances, toward=(1.0, 0.0), instance_index=ks) if ks is not None else None
         if not (tip and tip.ok and stip and stip.ok):
@@ -341,7 +353,7 @@ def bench_tip(segmenter, trials=30, seed=9):
         if os.environ.get("BENCH_DEBUG"):
             print("yaw true/est", np.degrees(np.arctan2(d_true[1], d_true[0])), np.degrees(-g.alpha),
                   "pitch true/est", np.degrees(np.arctan2(d_true[2], d_true[0])), np.degrees(sc.beta))
-    t = Table(title=f"tip after the gripper- and side-camera corrections ({trials} grasps, {method} segmenter)")
+    t = Table(title=f"tip after the gripper- and side-camera corrections ({trials} grasps, {method} mask)")
     for c in ("error", "mean", "95th pct"):
         t.add_column(c)
     rows = (("tip position (x, y, z) mm", "pos", 1e3), ("x–y, depth from the side camera, mm", "xy", 1e3),
@@ -357,28 +369,55 @@ def bench_tip(segmenter, trials=30, seed=9):
 # --- speed -----------------------------------------------------------------------------------------
 
 def bench_speed(segmenter, limit=30):
+    import torch
+
     items = load_dev(limit)
-    seg_ms, inst_ms, total_ms, inst_gt_ms = [], [], [], []
-    for _ in range(2):  # warm-up
-        perceive_dlo(items[0][1], segmenter=segmenter)
+    rows = []
+    inst_gt_ms = []
     for name, rgb, gt_mask, _ in items:
-        r = perceive_dlo(rgb, segmenter=segmenter)
-        seg_ms.append(r.elapsed_ms["segment"])
-        inst_ms.append(r.elapsed_ms["instances"])
-        total_ms.append(r.elapsed_ms["total"])
         t0 = time.perf_counter()
         extract_instances(gt_mask)
         inst_gt_ms.append((time.perf_counter() - t0) * 1e3)
+    rows.append(("instances + splines (ground-truth mask)", "—", inst_gt_ms))
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        seg_ms, inst_ms, total_ms = [], [], []
+        for _ in range(2):  # warm-up
+            perceive_dlo(items[0][1], segmenter=segmenter)
+        for name, rgb, gt_mask, _ in items:
+            r = perceive_dlo(rgb, segmenter=segmenter)
+            seg_ms.append(r.elapsed_ms["segment"])
+            inst_ms.append(r.elapsed_ms["instances"])
+            total_ms.append(r.elapsed_ms["total"])
+        rows += [("instances + splines (learned mask)", threads, inst_ms), ("learned segmenter", threads, seg_ms),
+                 ("full pipeline (learned)", threads, total_ms)]
+    torch.set_num_threads(1)
     load = os.getloadavg()[0]
     t = Table(title=f"speed per 640×480 photo ({len(items)} photos, {os.cpu_count()} CPU cores, "
-                    f"load average {load:.1f} during the run)")
-    for c in ("stage", "median ms", "mean ms", "95th pct ms"):
+                    f"load average {load:.1f} at the end of the run)")
+    for c in ("stage", "torch threads", "median ms", "mean ms", "95th pct ms"):
         t.add_column(c)
-    for label, v in (("instances + splines (learned mask)", inst_ms), ("instances + splines (ground-truth mask)",
-                                                                        inst_gt_ms),
-                     ("learned segmenter", seg_ms), ("full pipeline (learned)", total_ms)):
-        t.add_row(label, f"{np.median(v):.1f}", f"{np.mean(v):.1f}", f"{np.percentile(v, 95):.1f}")
+    for label, threads, v in rows:
+        t.add_row(label, str(threads), f"{np.median(v):.1f}", f"{np.mean(v):.1f}", f"{np.percentile(v, 95):.1f}")
     console.print(t)
+
+
+def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.jpg")):
+    """Overlays for the docs: real dev photos through the learned pipeline (mask tinted, splines, endpoints)."""
+    from perception.annotate import draw_instances
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        bgr = cv2.imread(str(DEV / name))
+        if bgr is None:
+            continue
+        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        r = perceive_dlo(rgb, segmenter=segmenter)
+        ov = draw_instances(rgb, r.instances, r.mask)
+        path = out / f"perception_{Path(name).stem}.png"
+        cv2.imwrite(str(path), cv2.cvtColor(ov, cv2.COLOR_RGB2BGR))
+        console.print(f"wrote {path} ({len(r.instances)} cables)")
 
 
 def main():
@@ -387,27 +426,41 @@ def main():
     ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
     ap.add_argument("--limit", type=int, default=None, help="only the first N real photos")
     ap.add_argument("--trials", type=int, default=20)
+    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads for the accuracy parts")
+    ap.add_argument("--baseline", type=float, default=0.03, help="shape3d: views offset up to ± this (m)")
+    ap.add_argument("--segmenters", default="learned,classical", help="which segmenters the 2D parts compare")
+    ap.add_argument("--geometry-mask", choices=["learned", "classical", "truth", "all"], default="all",
+                    help="masks for the shape3d and tip parts (truth = the exact rendered mask: geometry alone)")
+    ap.add_argument("--overlays", default=None, help="also write overlay PNGs of a few real photos to this folder")
     args = ap.parse_args()
     import torch
 
-    torch.set_num_threads(2)
+    # One thread unless asked: on a shared, oversubscribed CPU, OpenMP's spinning threads make 2 threads
+    # several times slower than 1 (the speed part reports both).
+    torch.set_num_threads(args.threads)
     from models.weights import load_segmenter
 
     model, meta = load_segmenter(args.weights)
     learned = LearnedSegmenter(model)
     console.print(f"segmenter weights: epoch {meta.get('epoch')}, val IoU {meta.get('val_iou')}, "
                   f"command: {meta.get('command')}")
-    segs = {"learned": learned, "classical": None}
+    segs = {k: v for k, v in {"learned": learned, "classical": None}.items() if k in args.segmenters.split(",")}
     if args.part in ("all", "real"):
         bench_real(segs, args.limit)
     if args.part in ("all", "sim"):
         bench_sim(segs)
+    geo = {"learned": learned, "classical": None, "truth": "truth"}
+    geo_names = ["truth", "learned", "classical"] if args.geometry_mask == "all" else [args.geometry_mask]
     if args.part in ("all", "shape3d"):
-        bench_shape3d(learned, trials=args.trials)
+        for g in geo_names:
+            bench_shape3d(geo[g], trials=args.trials, baseline=args.baseline)
     if args.part in ("all", "tip"):
-        bench_tip(learned, trials=args.trials)
+        for g in geo_names:
+            bench_tip(geo[g], trials=args.trials)
     if args.part in ("all", "speed"):
         bench_speed(learned)
+    if args.overlays:
+        write_overlays(learned, args.overlays)
 
 
 if __name__ == "__main__":
