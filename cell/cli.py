@@ -448,7 +448,7 @@ def run_cmd(recipe: str, trials: int | None, seed: int, cell_ref: str | None, db
             elif isinstance(event, TrialEnded):
                 cause = f" ({event.failure_cause})" if event.failure_cause else ""
                 bar.console.print(f"trial {event.trial + 1}/{n_trials}  run {event.run_id}: "
-                                  f"{event.outcome}{cause}  {event.duration_s:.2f} s")
+                                  f"{event.outcome}{cause}  {event.duration_s:.2f} s cell time")
                 bar.advance(task)
 
         runner = Runner(r, store=store, cell_ref=cell_ref, seed=seed, trials=trials, realtime=realtime,
@@ -474,8 +474,8 @@ def _print_run_summary(store, summary: dict) -> None:
     from cell.store.queries import leading_causes, wilson_interval
 
     table = Table(title=f"{summary['recipe']} (batch {summary['batch']})")
-    for col in ("trial", "run", "outcome", "failure cause", "duration s"):
-        table.add_column(col, justify="right" if col in ("trial", "run", "duration s") else "left")
+    for col in ("trial", "run", "outcome", "failure cause", "cell time s"):
+        table.add_column(col, justify="right" if col in ("trial", "run", "cell time s") else "left")
     for i, row in enumerate(summary["runs"], start=1):
         style = {"success": "green", "failure": "red"}.get(row["outcome"], "yellow")
         table.add_row(str(i), str(row["id"]), f"[{style}]{row['outcome']}[/]", row["failure_cause"] or "",
@@ -515,7 +515,7 @@ def runs_cmd(recipe: str | None, limit: int, db: str | None, as_json: bool) -> N
         click.echo("no runs yet: `cell run RECIPE` records some")
         return
     table = Table()
-    for col in ("id", "recipe", "batch", "trial", "outcome", "failure cause", "duration s", "started (UTC)"):
+    for col in ("id", "recipe", "batch", "trial", "outcome", "failure cause", "cell time s", "started (UTC)"):
         table.add_column(col)
     for r in rows:
         table.add_row(str(r["id"]), r["recipe"], r["batch"][:8], str(r["trial"]), r["outcome"],
