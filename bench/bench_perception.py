@@ -124,7 +124,7 @@ def bench_real(segmenters, limit=None):
 
 def bench_sim(segmenters, n_cells=8):
     from cell.config import load_cell_config
-    from cell.devices.sim import open_sim_cell
+    from cell.devices.sim import dataset_views, open_sim_cell
 
     cfg = load_cell_config(str(ROOT / "recipes" / "cells" / "sim.yaml"))
     frames = []
@@ -132,16 +132,7 @@ def bench_sim(segmenters, n_cells=8):
     for k in track(range(n_cells), description="sim frames", console=console):
         cell = open_sim_cell(cfg, seed=7_000_000 + k)  # seeds disjoint from training (seed·100003 + k)
         try:
-            for cam in cell.cameras:
-                if cam == "gripper":
-                    pose = np.array(cell.pose("above_warehouse"), float)
-                    pose[:3] += rng.uniform([-0.06, -0.04, -0.04], [0.06, 0.04, 0.08])
-                    cell.robot.move_l(pose, 0.5, 2.0)
-                    for _ in range(300):
-                        if cell.robot.motion_done():
-                            break
-                        cell.clock.advance(0.02)
-                f = cell.cameras[cam].grab()
+            for cam, f in dataset_views(cell, rng):
                 masks = cell.truth.masks(cam)
                 gt = np.zeros(f.rgb.shape[:2], np.uint8)
                 lines = []

@@ -196,7 +196,7 @@ def _sim_training_frames(n: int, seed: int, config_path: str = "recipes/cells/si
     from rich.progress import Progress
 
     from cell.config import load_cell_config
-    from cell.devices.sim import open_sim_cell
+    from cell.devices.sim import dataset_views, open_sim_cell
 
     cfg = load_cell_config(config_path)
     rng = np.random.default_rng([seed, 99])
@@ -209,17 +209,7 @@ def _sim_training_frames(n: int, seed: int, config_path: str = "recipes/cells/si
             cell = open_sim_cell(cfg, seed=seed * 100_003 + k)
             k += 1
             try:
-                names = list(cell.cameras)
-                for name in names:
-                    if name == "gripper":
-                        pose = np.array(cell.pose("above_warehouse"), float)
-                        pose[:3] += rng.uniform([-0.06, -0.04, -0.04], [0.06, 0.04, 0.08])
-                        cell.robot.move_l(pose, 0.5, 2.0)
-                        for _ in range(300):
-                            if cell.robot.motion_done():
-                                break
-                            cell.clock.advance(0.02)
-                    frame = cell.cameras[name].grab()
+                for name, frame in dataset_views(cell, rng):
                     masks = cell.truth.masks(name)
                     cable = np.zeros(frame.rgb.shape[:2], np.uint8)
                     for key, m in masks.items():

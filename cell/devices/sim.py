@@ -735,3 +735,21 @@ def describe(cell: Cell) -> list[tuple[str, str]]:
         rows.append((f"camera {name}", f"{cam.status()}, fovy {cam.opts.fovy:g}°, at "
                                        f"{np.round(cam.T_base_cam()[:3, 3], 3).tolist()}"))
     return rows
+
+
+def dataset_views(cell: Cell, rng: np.random.Generator):
+    """Yield ``(camera name, Frame)`` for every camera of an open sim cell, for datasets and benchmarks.
+
+    The gripper camera is first moved to a random pose around ``above_warehouse`` (±6 cm along x, ±4 cm along
+    y, −4…+8 cm in height; one ``rng`` draw per view), stepping the clock until the move is done.
+    """
+    for name, camera in cell.cameras.items():
+        if name == "gripper":
+            pose = np.array(cell.pose("above_warehouse"), float)
+            pose[:3] += rng.uniform([-0.06, -0.04, -0.04], [0.06, 0.04, 0.08])
+            cell.robot.move_l(pose, 0.5, 2.0)
+            for _ in range(300):
+                if cell.robot.motion_done():
+                    break
+                cell.clock.advance(0.02)
+        yield name, camera.grab()
