@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import hashlib
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import yaml
@@ -36,6 +36,14 @@ class DeviceSpec(BaseModel):
         return dict(self.model_extra or {})
 
 
+class PerceptionSettings(BaseModel):
+    """Which perception the cell's skills use unless a recipe says otherwise (``perception:`` block)."""
+
+    model_config = ConfigDict(extra="forbid")
+    segmenter: Literal["classical", "learned"] = Field(
+        "classical", description="cable segmentation: colour/contrast rules, or the shipped U-Net")
+
+
 class CellConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -49,6 +57,7 @@ class CellConfig(BaseModel):
     poses: dict[str, PoseVec] = Field(default_factory=dict)
     frames: dict[str, PoseVec] = Field(default_factory=dict)
     limits: Limits = Field(default_factory=Limits)
+    perception: PerceptionSettings = Field(default_factory=PerceptionSettings)
     sim: dict[str, Any] = Field(default_factory=dict, description="world settings, checked by cell.sim")
 
     _path: Path | None = PrivateAttr(default=None)

@@ -58,6 +58,12 @@ def down_pose(position: np.ndarray, heading: float) -> np.ndarray:
 
 # --- perception of one frame ----------------------------------------------------------------------
 
+def segmenter_for(skill) -> str:
+    """The segmentation method a skill uses: its own ``method`` parameter when the recipe sets one, else the
+    cell config's ``perception.segmenter``."""
+    return getattr(skill.params, "method", None) or skill.cell.config.perception.segmenter
+
+
 def perceive(rgb: np.ndarray, method: str = "classical", min_length_px: float = 20.0) -> DloResult:
     """Cable instances of one RGB image: segmentation (`perception.segment`) → instances (`perception.dlo`)."""
     seg = segment(rgb, method=method)

@@ -19,6 +19,7 @@ the correction would have been (a tip it cannot see then fails nothing: the nomi
 from __future__ import annotations
 
 import time
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -29,7 +30,7 @@ from cell.geometry import pose_to_T
 from perception.triangulate import project_points
 from skills import keys
 from skills._dlo import (TipInGripper, bb_get, blackboard, correction_angles, image_tip, perceive,
-                         pixel_ray, ray_plane, to_gripper)
+                         pixel_ray, ray_plane, segmenter_for, to_gripper)
 from skills.base import Skill
 from skills.registry import register
 
@@ -59,7 +60,8 @@ class CorrectTip(Skill):
         side_window_m: float = Field(0.012, gt=0, description="the same for the side camera (coarser pixels), m")
         search_radius_m: float = Field(0.008, gt=0, description="tip searched this close to the grasp-time model, m")
         max_angle_deg: float = Field(35.0, gt=0, description="a larger α or β is taken as a misdetection")
-        method: str = Field("classical", description="segmentation method")
+        method: Literal["classical", "learned"] | None = Field(
+            None, description="segmentation method; default: the cell config's perception.segmenter")
 
     causes = ("no_grasp", "tip_not_found")
 
@@ -115,7 +117,7 @@ class CorrectTip(Skill):
         found = {}
         for name, frame, toward, window in (("gripper", fg, (0.0, -1.0), p.tip_window_m),
                                             ("side", fs, (-1.0, 0.0), p.side_window_m)):
-            res = perceive(frame.rgb, p.method)
+            res = perceive(frame.rgb, segmenter_for(self))
             if not res.ok or not res.instances:
                 return None, None, found, f"{name} camera: {res.reason or 'no wire in view'}"
             # no colour filter here: where a finger occludes the wire, the tip's piece may be joined to the

@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from cell.geometry import pose_to_T
 from skills import keys
-from skills._dlo import bb_get, blackboard, down_pose, perceive, pick_by_colour, to_gripper
+from skills._dlo import bb_get, blackboard, down_pose, perceive, pick_by_colour, segmenter_for, to_gripper
 from skills.base import Skill
 from skills.registry import register
 
@@ -104,7 +104,7 @@ class Grasp(Skill):
     def _relook(self, tip_g: np.ndarray, colour) -> tuple[bool, float]:
         """Is a wire seen where its tip should be (±tolerance px) and as wide as one held at the fingers?"""
         frame = self.cell.camera(self.params.camera).grab()
-        res = perceive(frame.rgb)
+        res = perceive(frame.rgb, segmenter_for(self))
         if not res.ok or not res.instances:
             return False, 0.0
         T_base_tcp = pose_to_T(self.cell.robot.tcp_pose())

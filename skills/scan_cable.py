@@ -20,7 +20,8 @@ from cell.errors import ConfigError
 from cell.geometry import pose_to_T, T_to_pose
 from perception.triangulate import View, project_points, triangulate_cable
 from skills import keys
-from skills._dlo import CableModel, blackboard, instance_colour, orient_to_tip, perceive, pick_by_colour
+from skills._dlo import (CableModel, blackboard, instance_colour, orient_to_tip, perceive, pick_by_colour,
+                         segmenter_for)
 from skills.base import Skill
 from skills.registry import register
 
@@ -51,7 +52,8 @@ class ScanCable(Skill):
         max_colour_distance: float = Field(0.15, gt=0, description="chromaticity distance accepted as the colour")
         expected_tip: tuple[float, float, float] | None = Field(None, description="base-frame point, rule nearest")
         anchor_frame: str = Field("warehouse", description="frame at the clamped end: the tip is the far end")
-        method: Literal["classical", "learned"] = Field("classical", description="segmentation method")
+        method: Literal["classical", "learned"] | None = Field(
+            None, description="segmentation method; default: the cell config's perception.segmenter")
         speed: float = Field(0.25, gt=0, description="TCP speed between views, m/s")
         settle_s: float = Field(0.1, ge=0, description="cell seconds to wait before each image")
         min_length_m: float = Field(0.05, gt=0, description="a shorter 3D shape is not believed, m")
@@ -86,7 +88,7 @@ class ScanCable(Skill):
             yield from self.wait_seconds(p.settle_s)
             frame = camera.grab()
             t0 = time.perf_counter()
-            res = perceive(frame.rgb, p.method)
+            res = perceive(frame.rgb, segmenter_for(self))
             t_perception += time.perf_counter() - t0
             if first_image is None:
                 first_image = (frame, res)

@@ -48,6 +48,9 @@ frames:
   side_camera:     [0.31, 0.06, 0.12, 0.0, 2.221441, -2.221441] # OpenCV axes: z along base −y, y down
   top_camera:      [0.35, -0.15, 0.95, 3.141593, 0.0, 0.0]    # looking straight down
 
+perception:
+  segmenter: classical          # classical | learned (models/weights/cable_unet.pt); a skill's `method` overrides it
+
 limits:
   workspace_min: [-0.1, -0.6, -0.005]
   workspace_max: [0.8, 0.5, 0.7]
