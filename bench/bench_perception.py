@@ -278,7 +278,7 @@ def bench_tip(segmenter, trials=30, seed=9):
     depth = 0.12
     T_grip_cam = np.eye(4)
     T_grip_cam[:3, 3] = [0.0, 0.0, -depth]
-    err = {k: [] for k in ("pos", "xy", "xy_fixed", "z", "dir")}
+    err = {k: [] for k in ("pos", "xy", "xy_fixed", "z", "dir", "dir_spline")}
     fails = 0
     method = segmenter if isinstance(segmenter, str) else ("learned" if segmenter is not None else "classical")
     for _ in track(range(trials), description="tip", console=console):
@@ -301,7 +301,9 @@ def bench_tip(segmenter, trials=30, seed=9):
         # The grasped wire is the instance that starts at the fingers (a fixed pixel for the gripper camera).
         fingers_px = project_points(start[None] + [0.004, 0, 0], K640, T_grip_cam)[0]
         k = grasped_instance(r.instances, fingers_px) if r.ok else None
-        tip = select_tip(r.instances, toward=(1.0, 0.0), instance_index=k) if k is not None else None
+        # The tip's point and direction fitted to the mask's pixels; the paper's spline tangent alongside.
+        tip = select_tip(r.instances, toward=(1.0, 0.0), instance_index=k, mask=r.mask) if k is not None else None
+        tip_sp = select_tip(r.instances, toward=(1.0, 0.0), instance_index=k) if k is not None else None
         # Side camera: a scaled orthographic view of the x–z plane, 3–5 px per mm.
         spx = rng.uniform(3.0, 5.0) * 1000
         side_px = np.array([100.0, 240.0]) + np.stack([curve_g[:, 0], -curve_g[:, 2]], 1) * spx
@@ -313,7 +315,8 @@ def bench_tip(segmenter, trials=30, seed=9):
         side_rgb = _degrade(np.random.default_rng(rng.integers(1 << 30)), side)
         rs = _perceive(side_rgb, segmenter, side_mask)
         ks = grasped_instance(rs.instances, side_px[0], max_dist_px=60.0) if rs.ok else None
-        stip = select_tip(rs.instances, toward=(1.0, 0.0), instance_index=ks) if ks is not None else None
+        stip = select_tip(rs.instances, toward=(1.0, 0.0), instance_index=ks, mask=rs.mask) if ks is not None else None
+        stip_sp = select_tip(rs.instances, toward=(1.0, 0.0), instance_index=ks) if ks is not None else None
         if not (tip and tip.ok and stip and stip.ok):
             fails += 1
             continue
@@ -341,6 +344,12 @@ def bench_tip(segmenter, trials=30, seed=9):
         d_est = np.array([1.0, -np.tan(g.alpha), np.tan(sc.beta)])
         d_est /= np.linalg.norm(d_est)
         err["dir"].append(float(np.degrees(np.arccos(np.clip(d_est @ d_true, -1, 1)))))
+        # The same with the paper's direction: the spline's end tangent in both images (same points otherwise).
+        a_sp = gripper_camera_correction(tip_sp, K640, T_grip_cam, depth + z_tip, wanted_dir_g=(1.0, 0.0, 0.0)).alpha
+        b_sp = side_camera_correction(stip_sp, grasp_px, grasped_length, image_path_px=inst.length_px,
+                                      wanted_dir_g=(1.0, 0.0, 0.0)).beta
+        d_sp = np.array([1.0, -np.tan(a_sp), np.tan(b_sp)])
+        err["dir_spline"].append(float(np.degrees(np.arccos(np.clip(d_sp / np.linalg.norm(d_sp) @ d_true, -1, 1)))))
         if os.environ.get("BENCH_DEBUG"):
             print("yaw true/est", np.degrees(np.arctan2(d_true[1], d_true[0])), np.degrees(-g.alpha),
                   "pitch true/est", np.degrees(np.arctan2(d_true[2], d_true[0])), np.degrees(sc.beta))
@@ -349,7 +358,8 @@ def bench_tip(segmenter, trials=30, seed=9):
         t.add_column(c)
     rows = (("tip position (x, y, z) mm", "pos", 1e3), ("x–y, depth from the side camera, mm", "xy", 1e3),
             ("x–y, fixed depth (as in the paper), mm", "xy_fixed", 1e3), ("z (side camera) mm", "z", 1e3),
-            ("tip direction °", "dir", 1.0))
+            ("tip direction ° (fitted to the mask)", "dir", 1.0),
+            ("tip direction ° (spline tangent, as in the paper)", "dir_spline", 1.0))
     if err["pos"]:
         for label, key, unit in rows:
             t.add_row(label, f"{np.mean(err[key]) * unit:.2f}", f"{np.percentile(err[key], 95) * unit:.2f}")

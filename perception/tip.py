@@ -27,12 +27,14 @@ import numpy as np
 from perception.types import CableInstance, GripperCorrection, SideCorrection, TipEstimate
 
 
-def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | None = None,
+           mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(tip point px, unit direction px pointing out of the cable) at one end of an instance.
 
-    The direction is the slope at the tip of a quadratic fitted (least squares, in arc length) to the spline's
-    last `tangent_window_px` px (default max(12, 6·radius)): less noisy than the spline's own end derivative,
-    and it follows the curvature.
+    Without `mask` (the paper's spline tangent): the slope at the tip of a quadratic fitted (least squares, in
+    arc length) to the spline's last `tangent_window_px` px (default max(12, 6·radius)). With the cable's
+    `mask` (H×W, nonzero = cable, the mask the instance came from): `fit_end_to_mask` refines both from the
+    mask's pixels — the spline near an end is the instance stage's extrapolation, the mask is the measurement.
     """
     win = tangent_window_px if tangent_window_px is not None else max(12.0, 6.0 * instance.radius_px)
     L = max(instance.length_px, 1e-6)
@@ -50,14 +52,115 @@ def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | N
     nd = np.linalg.norm(d)
     if nd < 1e-9:
         d, nd = p[0] - p[-1], np.linalg.norm(p[0] - p[-1]) + 1e-12
-    return p[0], d / nd
+    p0, d0 = p[0], d / nd
+    if mask is not None:
+        fit = fit_end_to_mask(mask, p0, d0, instance.radius_px, centreline=instance.points, max_window_px=0.6 * L)
+        if fit is not None:
+            return fit
+    return p0, d0
+
+
+def _dist_to_polyline(px: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance of each pixel (N×2) to a polyline (M×2, M ≥ 1)."""
+    if len(line) == 1:
+        return np.linalg.norm(px - line[0], axis=1)
+    a, ab = line[:-1], np.diff(line, axis=0)
+    L2 = np.maximum((ab**2).sum(axis=1), 1e-12)
+    t = np.clip(((px[:, None, :] - a[None]) * ab[None]).sum(axis=2) / L2[None], 0.0, 1.0)
+    d2 = ((px[:, None, :] - (a[None] + t[..., None] * ab[None])) ** 2).sum(axis=2)
+    return np.sqrt(d2.min(axis=1))
+
+
+def fit_end_to_mask(mask: np.ndarray, tip_px: np.ndarray, direction_px: np.ndarray, radius_px: float,
+                    centreline: np.ndarray | None = None, window_radii: float = 16.0,
+                    max_window_px: float | None = None, iterations: int = 8) -> tuple[np.ndarray, np.ndarray] | None:
+    """Tip point and outward direction of a cable end fitted to the mask's pixels (sub-pixel), or None.
+
+    In a frame along the current direction (t along it, n across it, origin at the current tip), every mask
+    pixel of the tube's last `window_radii` radii (capped at `max_window_px`) that lies within radius + 2 px of
+    the current centreline enters a least-squares quadratic n(t). A tube is symmetric about its centreline, so
+    the fit through all its pixels is the centreline: both of the tube's sides weigh in, the quantisation of the
+    mask's edges averages out over hundreds of pixels, and the quadratic follows a constant curvature without
+    bias; where the fit's curvature κ turns the wire by more than 0.3 rad over the window, the window shrinks
+    to 0.3/κ (at least 6 radii). The direction is the fit's slope at the last pixel along t (the cut end), the
+    tip the fit at that t.
+    The first round takes the pixels near `centreline` (the instance's spline points, px) — or near the straight
+    line through the tip when None —, later rounds those near the previous fit, in the frame of the new tip and
+    direction, until the direction moves by < 0.01° (at most `iterations` rounds). None when too few pixels are
+    found (keep the spline's estimate then).
+    """
+    m = np.asarray(mask)
+    if m.ndim != 2 or not np.isfinite(radius_px) or radius_px <= 0:
+        return None
+    tip = np.asarray(tip_px, float).copy()
+    d = np.asarray(direction_px, float) / max(float(np.linalg.norm(direction_px)), 1e-12)
+    if not (np.isfinite(tip).all() and np.isfinite(d).all()):
+        return None
+    r = float(radius_px)
+    W = max(12.0, window_radii * r)
+    if max_window_px is not None:
+        W = max(min(W, float(max_window_px)), 4.0 * r)
+    reach = W + 2.0 * r + 4.0
+    h, w = m.shape
+    x0, x1 = int(max(0, np.floor(tip[0] - reach))), int(min(w, np.ceil(tip[0] + reach) + 1))
+    y0, y1 = int(max(0, np.floor(tip[1] - reach))), int(min(h, np.ceil(tip[1] + reach) + 1))
+    if x0 >= x1 or y0 >= y1:
+        return None
+    ys, xs = np.nonzero(m[y0:y1, x0:x1])
+    pix = np.column_stack([xs + x0, ys + y0]).astype(float)
+    if len(pix) < 10:
+        return None
+    near_line = None
+    if centreline is not None:
+        line = np.asarray(centreline, float).reshape(-1, 2)
+        line = line[np.linalg.norm(line - tip, axis=1) <= reach + 4.0 * r]
+        if len(line):
+            near_line = _dist_to_polyline(pix, line) <= r + 2.0
+    coef = None  # the centreline n(t) in the current frame, from the previous round
+    for _ in range(max(1, iterations)):
+        nrm = np.array([-d[1], d[0]])
+        rel = pix - tip
+        t, n = rel @ d, rel @ nrm
+        if coef is not None:
+            band = np.abs(n - np.polyval(coef, t)) <= r + 2.0
+        elif near_line is not None:
+            band = near_line
+        else:
+            band = np.abs(n) <= r + 2.0
+        sel = band & (t >= -W) & (t <= 2.0 * r + 3.0)
+        if sel.sum() < max(10.0, 2.0 * W):  # a tube W px long has about 2·radius·W pixels
+            return None
+        tt, nn = t[sel], n[sel]
+        deg = 2 if np.ptp(tt) > 4.0 * r else 1
+        c, *_ = np.linalg.lstsq(np.vander(tt, deg + 1), nn, rcond=None)
+        t_end = float(tt.max())
+        slope = float(np.polyval(np.polyder(c), t_end))
+        new_tip = tip + t_end * d + float(np.polyval(c, t_end)) * nrm
+        new_d = (d + slope * nrm) / np.sqrt(1.0 + slope * slope)
+        # The fitted centreline re-expressed in the new frame selects the next round's pixels.
+        ts = np.linspace(t_end - W, t_end, 16)
+        pts = tip + np.outer(ts, d) + np.outer(np.polyval(c, ts), nrm)
+        rel2 = pts - new_tip
+        coef = np.polyfit(rel2 @ new_d, rel2 @ np.array([-new_d[1], new_d[0]]), deg)
+        moved = abs(float(np.arctan(slope)))
+        tip, d = new_tip, new_d
+        # A tight bend is not a parabola over a long window: keep the window's turning angle ≤ 0.3 rad.
+        kappa = abs(2.0 * float(c[0])) if deg == 2 else 0.0
+        W_bend = max(6.0 * r, 0.3 / kappa) if kappa > 1e-9 else W
+        if W_bend < W - 1e-9:
+            W, moved = W_bend, np.inf
+        if moved < np.radians(0.01):
+            break
+    return tip, d
 
 
 def select_tip(instances: list[CableInstance], toward: tuple[float, float] = (0.0, -1.0),
-               instance_index: int | None = None) -> TipEstimate:
+               instance_index: int | None = None, mask: np.ndarray | None = None) -> TipEstimate:
     """The endpoint farthest along `toward` (px direction; (0, −1) = minimum row) and its outward direction.
 
     instance_index: restrict to one instance (e.g. the grasped cable); None = search all endpoints.
+    mask: the cable mask the instances came from; when given, the chosen end's point and direction are refined
+    from the mask's pixels (`fit_end_to_mask`) — the endpoint is still chosen from the splines.
     """
     if not instances:
         return TipEstimate(ok=False, reason="no cable instance to take a tip from")
@@ -75,6 +178,12 @@ def select_tip(instances: list[CableInstance], toward: tuple[float, float] = (0.
             if best is None or score > best[0]:
                 best = (score, p, d, i)
     _, p, d, i = best
+    if mask is not None:
+        inst = instances[i]
+        fit = fit_end_to_mask(mask, p, d, inst.radius_px, centreline=inst.points,
+                              max_window_px=0.6 * max(inst.length_px, 1e-6))
+        if fit is not None:
+            p, d = fit
     return TipEstimate(ok=True, point_px=p, direction_px=d, instance_index=i)
 
 

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
 from perception.tip import (
+    fit_end_to_mask,
     grasped_instance,
     gripper_camera_correction,
     gripper_goal_for_tip,
@@ -108,3 +110,55 @@ def test_tip_direction_follows_a_curved_end():
     p, d = tip_of(inst, at_start=False)
     np.testing.assert_allclose(p, [200, 0], atol=1e-6)
     assert np.degrees(np.arccos(d @ np.array([0.0, 1.0]))) < 0.5
+
+
+def _tube_mask(centre: np.ndarray, radius: float, size=(480, 640)) -> np.ndarray:
+    """Binary mask of a flat-ended tube of `radius` px around a polyline (a cut wire), 1/16 px vertices."""
+    d = np.gradient(centre, axis=0)
+    n = np.stack([-d[:, 1], d[:, 0]], 1) / np.linalg.norm(d, axis=1, keepdims=True)
+    outline = np.concatenate([centre + n * radius, (centre - n * radius)[::-1]])
+    m = np.zeros(size, np.uint8)
+    cv2.fillPoly(m, [np.round(outline * 16).astype(np.int32).reshape(-1, 1, 2)], 255, cv2.LINE_8, 4)
+    return m
+
+
+@pytest.mark.parametrize("end_deg", [7.0, 33.0, -61.0])
+def test_tip_fitted_to_the_mask_recovers_a_curved_ends_direction(end_deg):
+    # A circular arc (radius 400 px, 5 px thick wire) ending at a known angle: the exact tangent and tip are known.
+    # The instance's spline is made wrong near the end the way an extrapolated end is (bent 6°, 2 px short);
+    # the mask fit must recover the direction within 0.5° and the tip within 0.8 px (the spline tangent of the
+    # same instance is off by several degrees).
+    R, a_end = 400.0, np.radians(end_deg)
+    a = np.linspace(a_end - 0.5, a_end, 400)
+    c = np.array([320.0, 240.0]) - R * np.array([np.cos(a_end - np.pi / 2), np.sin(a_end - np.pi / 2)])
+    centre = c + R * np.stack([np.cos(a - np.pi / 2), np.sin(a - np.pi / 2)], 1)
+    true_tip, true_dir = centre[-1], np.array([np.cos(a_end), np.sin(a_end)])
+    mask = _tube_mask(centre, 5.0)
+    pts = centre.copy()
+    s_back = np.linalg.norm(pts - true_tip, axis=1)
+    tail = s_back < 25.0  # the last 25 px: rotated by 6° about the point 25 px back, and 2 px short
+    pivot = pts[np.argmin(np.abs(s_back - 25.0))]
+    ang = np.radians(6.0)
+    Rm = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+    pts[tail] = pivot + (pts[tail] - pivot) @ Rm.T * 0.92
+    inst = _inst(pts)
+    inst.radius_px = 5.0
+    _, d_spline = tip_of(inst, at_start=False)
+    p, d = tip_of(inst, at_start=False, mask=mask)
+    err = np.degrees(np.arccos(np.clip(d @ true_dir, -1, 1)))
+    assert np.degrees(np.arccos(np.clip(d_spline @ true_dir, -1, 1))) > 3.0  # the spline alone is off
+    assert err < 0.5
+    assert np.linalg.norm(p - true_tip) < 0.8
+    tip = select_tip([inst], toward=true_dir, mask=mask)
+    np.testing.assert_allclose(tip.direction_px, d, atol=1e-9)
+
+
+def test_mask_fit_gives_none_without_the_cable_and_select_tip_keeps_the_spline():
+    t = np.linspace(0, 1, 50)
+    inst = _inst(np.stack([300 + 40 * t, 400 - 300 * t], axis=1))
+    empty = np.zeros((480, 640), np.uint8)
+    assert fit_end_to_mask(empty, inst.points[-1], np.array([0.0, -1.0]), 3.0) is None
+    assert fit_end_to_mask(empty, inst.points[-1], np.array([0.0, -1.0]), float("nan")) is None
+    tip = select_tip([inst], mask=empty)  # nothing to fit: the spline's answer, unchanged
+    np.testing.assert_allclose(tip.point_px, [340, 100], atol=1e-6)
+    np.testing.assert_allclose(tip.direction_px, np.array([40, -300]) / np.hypot(40, 300), atol=1e-6)
