@@ -223,10 +223,13 @@ def _perceive(rgb, segmenter, truth_mask=None):
 
 
 def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
+    """Both ways of combining the views on the same renders: the paper's eqs. 2–4 (arc-length/epipolar
+    matching, ray intersection, eq. 4 fit: `refine=False`) and with the n-view reprojection refinement."""
     rng = np.random.default_rng(seed)
     rows = []
+    methods = (("eqs. 2–4 + matching", False), ("+ n-view refinement", True))
     for n_views in (3, 5):
-        errs, fails, ends = [], 0, []
+        res = {m: ([], 0, []) for m, _ in methods}
         for _ in track(range(trials), description=f"shape3d/{n_views} views", console=console):
             curve = random_cable_3d(rng)
             height = rng.uniform(0.25, 0.35)
@@ -240,24 +243,28 @@ def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
                 if not r.ok or not r.instances:
                     continue
                 views.append(View(r.instances[0], K640, T))
-            shape = triangulate_cable(views) if len(views) >= 2 else None
-            if shape is None or not shape.ok:
-                fails += 1
-                continue
-            est = shape.evaluate(400)
-            d = np.linalg.norm(est[:, None] - curve[None], axis=2).min(axis=1)
-            errs.append(float(np.sqrt((d**2).mean())))
-            e = [np.linalg.norm(est[[0, -1]] - curve[[0, -1]], axis=1).max(),
-                 np.linalg.norm(est[[0, -1]] - curve[[-1, 0]], axis=1).max()]
-            ends.append(min(e))
-        rows.append((n_views, errs, fails, ends))
+            for m, refine in methods:
+                errs, fails, ends = res[m]
+                shape = triangulate_cable(views, refine=refine) if len(views) >= 2 else None
+                if shape is None or not shape.ok:
+                    res[m] = (errs, fails + 1, ends)
+                    continue
+                est = shape.evaluate(400)
+                d = np.linalg.norm(est[:, None] - curve[None], axis=2).min(axis=1)
+                errs.append(float(np.sqrt((d**2).mean())))
+                e = [np.linalg.norm(est[[0, -1]] - curve[[0, -1]], axis=1).max(),
+                     np.linalg.norm(est[[0, -1]] - curve[[-1, 0]], axis=1).max()]
+                ends.append(min(e))
+        for m, _ in methods:
+            rows.append((n_views, m, *res[m]))
     name = segmenter if isinstance(segmenter, str) else ("learned" if segmenter is not None else "classical")
     t = Table(title=f"3D shape from gripper-camera views at 0.25–0.35 m, baselines up to ±{baseline * 100:.0f} cm "
                     f"({trials} random cables each, {name} mask)")
-    for c in ("views", "RMS error mm (mean)", "RMS error mm (median)", "endpoint error mm (median)", "failures"):
+    for c in ("views", "method", "RMS error mm (mean)", "RMS error mm (median)", "endpoint error mm (median)",
+              "failures"):
         t.add_column(c)
-    for n_views, errs, fails, ends in rows:
-        t.add_row(str(n_views), f"{np.mean(errs) * 1e3:.2f}" if errs else "—",
+    for n_views, m, errs, fails, ends in rows:
+        t.add_row(str(n_views), m, f"{np.mean(errs) * 1e3:.2f}" if errs else "—",
                   f"{np.median(errs) * 1e3:.2f}" if errs else "—", f"{np.median(ends) * 1e3:.2f}" if ends else "—",
                   f"{fails}/{trials}")
     console.print(t)

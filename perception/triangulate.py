@@ -168,13 +168,197 @@ def _epipolar_params(o0: np.ndarray, d0: np.ndarray, ok: np.ndarray, dk: np.ndar
     return np.clip(out, 0.0, 1.0)
 
 
+def _curve_px(view: View, u: np.ndarray) -> np.ndarray:
+    """A view's 2D curve at parameters u, in undistorted pixels (the pinhole model the refinement projects with)."""
+    px = view.instance.sample(u)
+    if view.dist is not None and np.any(np.asarray(view.dist) != 0):
+        K = np.asarray(view.K, float)
+        px = cv2.undistortPoints(px.reshape(-1, 1, 2), K, np.asarray(view.dist, float), P=K).reshape(-1, 2)
+    return px
+
+
+def _closest_on_polyline(curve: np.ndarray, px: np.ndarray, tree=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For each pixel: (nearest point of a densely sampled polyline, unit tangent there, distance, clamped to an
+    end (bool)). The nearest vertex (k-d tree; `tree` = a prebuilt cKDTree of `curve`) and its two segments."""
+    from scipy.spatial import cKDTree
+
+    curve = np.asarray(curve, float)
+    px = np.asarray(px, float)
+    tree = tree if tree is not None else cKDTree(curve)
+    _, i = tree.query(px)
+    nseg = len(curve) - 1
+    best = None
+    for k in (np.clip(i - 1, 0, nseg - 1), np.clip(i, 0, nseg - 1)):
+        a, ab = curve[k], curve[k + 1] - curve[k]
+        L2 = np.maximum((ab**2).sum(axis=1), 1e-12)
+        t_raw = ((px - a) * ab).sum(axis=1) / L2
+        proj = a + np.clip(t_raw, 0.0, 1.0)[:, None] * ab
+        d = np.linalg.norm(px - proj, axis=1)
+        clamped = ((k == 0) & (t_raw < 0)) | ((k == nseg - 1) & (t_raw > 1))
+        cand = (proj, ab / np.sqrt(L2)[:, None], d, clamped)
+        if best is None:
+            best = cand
+        else:
+            take = d < best[2]
+            best = tuple(np.where(take[:, None] if x.ndim == 2 else take, y, x) for x, y in zip(best, cand))
+    return best
+
+
+def _project_with_jacobian(X: np.ndarray, K: np.ndarray, T_base_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pinhole projection of base-frame points X (M×3): (pixels M×2, d pixel / d X M×2×3, depth M)."""
+    R, C = T_base_cam[:3, :3], T_base_cam[:3, 3]
+    Xc = (X - C) @ R
+    z = Xc[:, 2]
+    zs = np.where(np.abs(z) < 1e-9, 1e-9, z)
+    fx, fy, cx, cy, sk = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
+    u = (fx * Xc[:, 0] + sk * Xc[:, 1]) / zs + cx
+    v = fy * Xc[:, 1] / zs + cy
+    Jc = np.zeros((len(X), 2, 3))
+    Jc[:, 0, 0] = fx / zs
+    Jc[:, 0, 1] = sk / zs
+    Jc[:, 0, 2] = -(fx * Xc[:, 0] + sk * Xc[:, 1]) / zs**2
+    Jc[:, 1, 1] = fy / zs
+    Jc[:, 1, 2] = -fy * Xc[:, 1] / zs**2
+    return np.stack([u, v], axis=1), Jc @ R.T, z
+
+
+def refine_reprojection(views: list[View], knots: np.ndarray, q: np.ndarray, n_samples: int = 80,
+                        iterations: int = 15, huber_px: float = 1.0, smooth: float = 0.3,
+                        degree: int = 3) -> np.ndarray:
+    """n-view refinement of a 3D B-spline's control points against every view's 2D curve (ours, after eq. 4).
+
+    Minimises, over the control points q, for every view and every one of `n_samples` points X(u_j) of the
+    spline, the distance (px) of its projection to the view's curve measured along the curve's normal (no
+    correspondence is fixed: a point may slide along the curve, so each view constrains depth only as much as
+    its ray angle to the others allows, and a view whose baseline runs along the cable adds no false depth); where
+    the projection falls beyond an end of the curve, the full distance to that end; the spline's two ends
+    projected onto each view's two endpoints. Huber weights (`huber_px`): a view's outlier end or a stray stretch
+    weighs in linearly, not quadratically. A weak prior settles what the views leave free: the samples' second
+    differences (`smooth`, px per px of second difference at the views' mean focal length over depth), i.e.
+    smoothness and evenly spread samples. (A prior toward the arc-length/epipolar correspondences of the first
+    stage, tried at weights 0.05–1, did not help: 3-view errors grew.) Levenberg–Marquardt (a step that raises the
+    cost is retried with more damping), `iterations` rounds at most.
+    """
+    from scipy.interpolate import BSpline
+
+    u = np.linspace(0.0, 1.0, n_samples)
+    Bm = BSpline.design_matrix(u, knots, degree).toarray()  # M×n
+    n = Bm.shape[1]
+    q = np.array(q, float)
+    dense_u = np.linspace(0.0, 1.0, 400)
+    curves = [_curve_px(v, dense_u) for v in views]
+    from scipy.spatial import cKDTree
+
+    trees = [cKDTree(c) for c in curves]
+    Ks = [np.asarray(v.K, float) for v in views]
+    Ts = [np.asarray(v.T_base_cam, float) for v in views]
+    X = Bm @ q
+    flips = []  # whether the spline's X(0) lies at the end of the view's curve
+    for c, K, T in zip(curves, Ks, Ts):
+        pe, _, _ = _project_with_jacobian(X[[0, -1]], K, T)
+        flips.append(np.linalg.norm(pe[0] - c[-1]) + np.linalg.norm(pe[1] - c[0])
+                     < np.linalg.norm(pe[0] - c[0]) + np.linalg.norm(pe[1] - c[-1]))
+    depth = np.mean([np.mean(_project_with_jacobian(X, K, T)[2]) for K, T in zip(Ks, Ts)])
+    f_mean = np.mean([0.5 * (K[0, 0] + K[1, 1]) for K in Ks])
+    D2 = (np.eye(n_samples)[:-2] - 2 * np.eye(n_samples)[1:-1] + np.eye(n_samples)[2:]) @ Bm  # (M−2)×n
+    S = np.kron(D2, np.eye(3)) * (smooth * f_mean / max(depth, 1e-6))  # on q flattened row-major (n×3)
+
+    def system(qq: np.ndarray, want_jac: bool = True):
+        """Robust cost, and the Gauss–Newton normal equations (JᵀWJ, JᵀWr) at qq."""
+        Xq = Bm @ qq
+        cost = 0.0
+        JtJ = np.zeros((3 * n, 3 * n))
+        Jtr = np.zeros(3 * n)
+
+        def add(r, J):
+            nonlocal cost, JtJ, Jtr
+            a = np.abs(r)
+            w = np.minimum(1.0, huber_px / np.maximum(a, 1e-12))
+            cost += float(np.sum(np.where(a <= huber_px, 0.5 * a**2, huber_px * (a - 0.5 * huber_px))))
+            if want_jac:
+                JtJ += (J * w[:, None]).T @ J
+                Jtr += (J * w[:, None]).T @ r
+
+        for c, tree, K, T, flip in zip(curves, trees, Ks, Ts, flips):
+            p, Jp, _ = _project_with_jacobian(Xq, K, T)
+            near, tang, _, clamped = _closest_on_polyline(c, p, tree)
+            nrm = np.stack([-tang[:, 1], tang[:, 0]], axis=1)
+            e = p - near
+            JB = lambda Jx, rows=slice(None): (Jx[:, None, :] * Bm[rows][:, :, None]).reshape(len(Jx), 3 * n)
+            for dvec, m in ((nrm, np.ones(len(p), bool)), (tang, clamped)):
+                r = np.einsum("mk,mk->m", dvec, e) * m
+                add(r, JB(np.einsum("mk,mkl->ml", dvec, Jp) * m[:, None]))
+            ends = (c[-1], c[0]) if flip else (c[0], c[-1])
+            for row, end in ((0, ends[0]), (n_samples - 1, ends[1])):
+                r2 = p[row] - end
+                nr = float(np.linalg.norm(r2))
+                w = min(1.0, huber_px / max(nr, 1e-12))
+                cost += 0.5 * nr**2 if nr <= huber_px else huber_px * (nr - 0.5 * huber_px)
+                if want_jac:
+                    J = (Jp[row][:, None, :] * Bm[row][None, :, None]).reshape(2, 3 * n)
+                    JtJ += w * J.T @ J
+                    Jtr += w * J.T @ r2
+        rs = S @ qq.reshape(-1)
+        cost += 0.5 * float(rs @ rs)
+        if want_jac:
+            JtJ += S.T @ S
+            Jtr += S.T @ rs
+        return cost, JtJ, Jtr
+
+    cost, JtJ, Jtr = system(q)
+    lam = 1e-6 * np.trace(JtJ) / len(JtJ)
+    for _ in range(iterations):
+        for _try in range(8):
+            step = np.linalg.solve(JtJ + lam * np.eye(len(JtJ)), -Jtr).reshape(n, 3)
+            new_cost, _, _ = system(q + step, want_jac=False)
+            if new_cost <= cost:
+                break
+            lam *= 10.0
+        else:
+            break
+        q = q + step
+        lam = max(lam / 3.0, 1e-12)
+        done = new_cost > cost - 1e-6 * max(cost, 1e-12) or np.abs(step).max() < 1e-7
+        cost, JtJ, Jtr = system(q)
+        if done:
+            break
+    return q
+
+
+def reprojection_check(views: list[View], knots: np.ndarray, q: np.ndarray, degree: int = 3,
+                       n: int = 200) -> list[tuple[float, float]]:
+    """Per view: (90th-percentile distance px of the projected 3D spline to the view's curve, fraction of the
+    view's curve within 3 px of the projected spline) — how well the 3D spline explains what each view saw."""
+    from scipy.interpolate import BSpline
+
+    X = BSpline(knots, q, degree)(np.linspace(0.0, 1.0, n))
+    out = []
+    dense_u = np.linspace(0.0, 1.0, 200)
+    for v in views:
+        c = _curve_px(v, dense_u)
+        p, _, z = _project_with_jacobian(X, np.asarray(v.K, float), np.asarray(v.T_base_cam, float))
+        if (z <= 0).any():
+            out.append((np.inf, 0.0))
+            continue
+        _, _, dist, _ = _closest_on_polyline(c, p)
+        _, _, back, _ = _closest_on_polyline(p, c)
+        out.append((float(np.percentile(dist, 90)), float(np.mean(back <= 3.0))))
+    return out
+
+
 def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, refine_iterations: int = 4,
-                      max_residual_m: float = 0.005) -> Shape3D:
+                      max_residual_m: float = 0.005, refine: bool = True, max_fit_m: float = 0.002,
+                      max_reprojection_px: float = 4.0, min_coverage: float = 0.8) -> Shape3D:
     """3D B-spline of one cable seen in ≥ 2 views (eqs. 2–4), base frame, metres.
 
     n_samples: arc-length fractions u_j per view; n_ctrl: control points of the 3D spline; refine_iterations:
     re-projection/snap rounds after the first triangulation. A result whose median ray residual exceeds
     max_residual_m fails (the views likely show different cables).
+    refine: after eq. (4), refine the control points against every view's curve (`refine_reprojection`; False =
+    the paper's triangulate-then-fit alone). Checks, each a failure with its reason: the eq. (4) spline must stay
+    within max_fit_m (RMS) of its triangulated samples (gaps between accepted samples leave control points free);
+    the final spline, projected into each view, must lie within max_reprojection_px (90th percentile) of that
+    view's curve and cover at least min_coverage of it.
     """
     if len(views) < 2:
         return Shape3D(ok=False, reason=f"need ≥ 2 views of the cable, got {len(views)}")
@@ -264,5 +448,22 @@ def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, 
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(gp, axis=0), axis=1))])
     u3 = s / max(s[-1], 1e-12)
     knots, q = fit_bspline_3d(gp, u3, n_ctrl)
+    from scipy.interpolate import BSpline
+
+    fit_err = np.linalg.norm(BSpline(knots, q, 3)(u3) - gp, axis=1)
+    fit_rms = float(np.sqrt((fit_err**2).mean()))
+    if fit_rms > max_fit_m:
+        return Shape3D(ok=False, samples=gp, u=u3, residual_m=tri.residual_m[good],
+                       reason=f"the 3D spline departs from its triangulated samples by {fit_rms * 1000:.1f} mm RMS "
+                              f"(max {fit_err.max() * 1000:.1f} mm; > {max_fit_m * 1000:.1f} mm: gaps or a fold "
+                              "in the samples)")
+    if refine:
+        q = refine_reprojection(views, knots, q)
+    for k, (p90, cover) in enumerate(reprojection_check(views, knots, q)):
+        if p90 > max_reprojection_px or cover < min_coverage:
+            return Shape3D(ok=False, control_points=q, knots=knots, samples=gp, u=u3, residual_m=tri.residual_m[good],
+                           reason=f"view {k}: the 3D spline reprojects up to {p90:.1f} px from the cable seen there "
+                                  f"(90th pct, limit {max_reprojection_px:.1f} px) and covers {cover:.0%} of it "
+                                  f"(need {min_coverage:.0%}): the views disagree")
     return Shape3D(ok=True, control_points=q, knots=knots, degree=3, samples=gp, u=u3,
                    residual_m=tri.residual_m[good])

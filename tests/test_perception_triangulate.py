@@ -7,6 +7,7 @@ import pytest
 from scipy.interpolate import BSpline
 
 from perception.triangulate import (
+    reprojection_check,
     View,
     clamped_knots,
     fit_bspline_3d,
@@ -134,3 +135,60 @@ def test_views_of_different_cables_are_refused():
     shape = triangulate_cable([_view(curve, Ts[0]), _view(other, Ts[1])], max_residual_m=0.002)
     assert not shape.ok and ("disagree" in shape.reason or "consistently" in shape.reason)
     assert not triangulate_cable([_view(curve, Ts[0])]).ok
+
+
+def _rms_to(shape, curve: np.ndarray) -> float:
+    est = shape.evaluate(400)
+    d = np.linalg.norm(est[:, None] - curve[None], axis=2).min(axis=1)
+    return float(np.sqrt((d**2).mean()))
+
+
+def test_refinement_beats_arc_length_matching_along_the_baseline_with_an_outlier_end():
+    # The cable runs along x and so do the baselines (epipolar lines along the cable: matching is ambiguous), and
+    # view 2's curve runs on 12 px past the cable's end (a ferrule taken for wire). The n-view reprojection
+    # refinement must do clearly better than eqs. 2–4 with matching alone (≈ 1.0 mm mean over these seeds).
+    curve = _cable_3d()
+    Ts = [_look_down(0.36 + dx, dy, 0.30, yaw=yw) for dx, dy, yw in ((0, 0, 0), (0.03, 0.003, 0.1), (-0.03, -0.004, -0.1))]
+    paper, refined = [], []
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        views = [_view(curve, T, noise_px=0.2, rng=rng) for T in Ts]
+        p = views[2].instance.points
+        d = (p[-1] - p[-5]) / np.linalg.norm(p[-1] - p[-5])
+        ext = np.vstack([p, p[-1] + np.outer(np.arange(1, 13), d)])
+        views[2] = View(CableInstance(points=ext, radius_px=3.0, length_px=float(np.linalg.norm(np.diff(ext, axis=0), axis=1).sum())),
+                        K, Ts[2])
+        a, b = triangulate_cable(views, refine=False), triangulate_cable(views)
+        assert a.ok and b.ok, (a.reason, b.reason)
+        paper.append(_rms_to(a, curve))
+        refined.append(_rms_to(b, curve))
+    assert np.mean(refined) < 0.7e-3
+    assert np.mean(refined) < 0.75 * np.mean(paper)
+
+
+def test_a_spline_that_does_not_explain_every_view_is_refused_with_the_view_and_reason():
+    # The third view sees a cable bent 8 mm sideways: the rays still pass within the (loosened) residual gate,
+    # but no 3D spline reprojects onto all three curves.
+    curve = _cable_3d()
+    other = curve.copy()
+    other[:, 1] += 0.008 * np.sin(np.pi * np.linspace(0, 1, len(curve)))
+    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+    shape = triangulate_cable([_view(curve, Ts[0]), _view(curve, Ts[1]), _view(other, Ts[2])], max_residual_m=0.05)
+    assert not shape.ok
+    assert shape.reason.startswith("view ") and "reprojects" in shape.reason
+
+
+def test_reprojection_check_and_the_fit_check():
+    curve = _cable_3d()
+    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+    views = [_view(curve, T) for T in Ts]
+    shape = triangulate_cable(views)
+    assert shape.ok
+    for p90, cover in reprojection_check(views, shape.knots, shape.control_points):
+        assert p90 < 0.1 and cover == 1.0
+    for p90, cover in reprojection_check(views, shape.knots, shape.control_points + [0.005, 0.0, 0.0]):
+        assert p90 > 4.0 and cover < 0.5  # 5 mm off ≈ 8 px at 0.3 m
+    rng = np.random.default_rng(1)
+    noisy = [_view(curve, T, noise_px=0.5, rng=rng) for T in Ts]
+    refused = triangulate_cable(noisy, max_fit_m=1e-6)
+    assert not refused.ok and "departs from its triangulated samples" in refused.reason
