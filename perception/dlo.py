@@ -46,7 +46,7 @@ _OFFSETS_HALF = ((0, 1), (1, 0), (1, 1), (1, -1))  # (dy, dx): each undirected 8
 class DloParams:
     """Tuning of `extract_instances` (pixels at the mask's resolution)."""
 
-    min_length_px: float = 20.0  # shorter instances are dropped (specks, stubs)
+    min_length_px: float = 40.0  # shorter instances are dropped (specks, stubs)
     spacing_px: float = 4.0  # output centreline point spacing
     spur_factor: float = 2.0  # spurs shorter than spur_factor·radius (+3 px) are pruned
     merge_factor: float = 2.5  # junctions closer than merge_factor·radius (+3 px) form one crossing
@@ -58,6 +58,10 @@ class DloParams:
     smoothing_px: float = 0.7  # σ of the spline's smoothing, px
     half_res_min_radius_px: float = 3.0  # skeletonise at half resolution when cables are at least this thick
     max_mask_fraction: float = 0.5  # a mask covering more of the image than this is not a cable mask
+    border_margin_px: float = 3.0  # a path running within this of the image border …
+    max_border_share: float = 0.5  # … for more than this share of its length is a frame/edge artefact
+    min_contrast: float = 10.0  # with an image: Lab distance (L weighted 0.6) of the centre from both sides …
+    min_contrast_support: float = 0.5  # … that this share of a cable's length must reach (0 = no check)
     time_budget_ms: float = 500.0  # hard limit; past it, the result is a failure with a reason
 
 
@@ -169,6 +173,7 @@ def _resample(points: np.ndarray, spacing: float) -> np.ndarray:
 def _end_direction(pts: np.ndarray, at_start: bool, skip: float, window: float) -> np.ndarray:
     """Unit vector pointing out of the polyline at one end, from the points `skip`…`skip+window` px inside."""
     p = pts if at_start else pts[::-1]
+    p = p[: int(np.ceil(skip + window)) + 2]  # points are ≥ 1 px apart: the rest of the line is not needed
     seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     total = s[-1]
@@ -402,17 +407,17 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
             if cl >= 0:
                 ends_at.setdefault(uf.find(cl), []).append((s_i, side))
 
-    lab = None
-    if rgb is not None and isinstance(rgb, np.ndarray) and rgb.shape[:2] == (h, w) and rgb.dtype == np.uint8:
-        lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
+    use_rgb = rgb is not None and isinstance(rgb, np.ndarray) and rgb.shape[:2] == (h, w) and rgb.dtype == np.uint8
 
     def end_colour(s_i: int, side: int, length: float) -> np.ndarray | None:
-        if lab is None:
+        if not use_rgb:
             return None
         pts = seg_pts[s_i] if side == 0 else seg_pts[s_i][::-1]
         take = pts[: max(2, int(length))]
         xy = np.clip(np.round(take).astype(int), 0, [w - 1, h - 1])
-        return np.median(lab[xy[:, 1], xy[:, 0]], axis=0)
+        # Only the sampled pixels are converted to Lab (the whole image would cost more than the rest).
+        lab = cv2.cvtColor(np.ascontiguousarray(rgb[xy[:, 1], xy[:, 0]][:, None]), cv2.COLOR_RGB2LAB)
+        return np.median(lab[:, 0].astype(np.float32), axis=0)
 
     partner: dict[tuple[int, int], tuple[int, int]] = {}
     crossings = 0
@@ -490,6 +495,8 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     for pts in polylines:
         if time.perf_counter() > deadline:
             raise _Timeout
+        if np.linalg.norm(np.diff(pts, axis=0), axis=1).sum() < 0.5 * p.min_length_px:
+            continue  # far too short even after re-growing its ends: not worth a spline
         pts = _resample(pts, 1.0)
         xy = np.clip(np.round(pts).astype(int), 0, [w - 1, h - 1])
         r = float(np.median(dt[xy[:, 1], xy[:, 0]]))
@@ -506,14 +513,58 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
                 ext = np.stack([end + d * t for t in np.arange(0.0, np.linalg.norm(tip - end), 1.0)[1:]] + [tip])
                 pts = np.concatenate([ext[::-1], pts]) if at_start else np.concatenate([pts, ext])
         out, tck, length = _fit_spline(pts, p.spacing_px, p.smoothing_px)
-        if length < p.min_length_px or len(out) < 2:
+        if length < p.min_length_px or len(out) < 2 or _border_share(out, w, h, p.border_margin_px) > p.max_border_share:
             continue
-        instances.append(CableInstance(points=out, radius_px=r, tck=tck, length_px=length))
+        inst = CableInstance(points=out, radius_px=r, tck=tck, length_px=length)
+        if use_rgb and p.min_contrast_support > 0 and contrast_support(inst, rgb, p.min_contrast) < p.min_contrast_support:
+            continue  # differs from the surface on at most one side: an edge, a seam or a shadow, not a cable
+        instances.append(inst)
     instances.sort(key=lambda c: -c.length_px)
     if not instances:
         return DloResult.failure("no cable in the image (no centreline longer than "
                                  f"{p.min_length_px:.0f} px)", mask=(m * 255).astype(np.uint8))
     return DloResult(ok=True, instances=instances, mask=(m * 255).astype(np.uint8), crossings=crossings)
+
+
+def _border_share(points: np.ndarray, w: int, h: int, margin: float) -> float:
+    """Share of a polyline's points within `margin` px of the image border."""
+    x, y = points[:, 0], points[:, 1]
+    return float(((x < margin) | (x > w - 1 - margin) | (y < margin) | (y > h - 1 - margin)).mean())
+
+
+def contrast_support(inst: CableInstance, rgb: np.ndarray, min_contrast: float, gap_px: float = 2.5) -> float:
+    """Share of a cable's length whose centre colour differs from the surface on *both* sides.
+
+    At points every 2 px along the spline, the (3×3-averaged) colour on the centreline is compared in Lab (L
+    weighted 0.6, so that shading counts less than hue) with the colours one radius + `gap_px` to the left and
+    to the right; a point supports the cable when the centre colour is farther than `min_contrast` from every
+    mix of the two side colours. A cable lying on a surface differs from it on both sides; a step edge (a table
+    or a sheet of paper ending) or a shadow's border is one side, the other, or a blend of the two across the
+    blurred transition.
+    """
+    h, w = rgb.shape[:2]
+    n = max(3, int(inst.length_px / 2.0))
+    u = np.linspace(0.0, 1.0, n)
+    c = inst.sample(u)
+    t = inst.tangent(u)
+    nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    off = inst.radius_px + gap_px
+    pts = np.concatenate([c, c + nrm * off, c - nrm * off])
+    xy = np.clip(np.round(pts).astype(int), 1, [w - 2, h - 2])
+    # 3×3 mean at the sample points only (the image is not filtered as a whole).
+    acc = np.zeros((len(xy), 3), np.float32)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            acc += rgb[xy[:, 1] + dy, xy[:, 0] + dx]
+    px = np.clip(acc / 9.0, 0, 255).astype(np.uint8)[:, None]
+    lab = cv2.cvtColor(px, cv2.COLOR_RGB2LAB)[:, 0].astype(np.float32) * np.float32([0.6, 1.0, 1.0])
+    centre, left, right = lab[:n], lab[n:2 * n], lab[2 * n:]
+    # Distance of the centre colour from the segment left–right in Lab: from both sides when they are alike,
+    # and ≈ 0 across a blurred step edge, whose middle is a mix of the two sides.
+    lr = right - left
+    t = np.clip(((centre - left) * lr).sum(axis=1) / np.maximum((lr * lr).sum(axis=1), 1e-6), 0.0, 1.0)
+    d = np.linalg.norm(centre - (left + t[:, None] * lr), axis=1)
+    return float((d > min_contrast).mean())
 
 
 def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, p: DloParams, deadline: float) -> list[np.ndarray]:
@@ -575,6 +626,16 @@ def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, p: DloParams, dead
     return [pl for pl in lines if pl is not None]
 
 
+def support_mask(instances: list[CableInstance], shape: tuple[int, int], margin_px: float = 3.0) -> np.ndarray:
+    """0/255 mask of the bands (radius + `margin_px` either side) around the instances' centrelines."""
+    out = np.zeros(shape[:2], np.uint8)
+    for inst in instances:
+        width = max(1, int(round(2 * (inst.radius_px + margin_px))))
+        pts = np.round(inst.points * 16).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(out, [pts], False, 255, width, cv2.LINE_8, 4)
+    return out
+
+
 def perceive_dlo(rgb: np.ndarray, segmenter: Any = None, method: str = "learned",
                  params: DloParams | None = None) -> DloResult:
     """Image → mask (`perception.segment`) → cable instances; elapsed_ms = {segment, instances, total}."""
@@ -587,7 +648,9 @@ def perceive_dlo(rgb: np.ndarray, segmenter: Any = None, method: str = "learned"
         return DloResult.failure(seg.reason or "segmentation failed",
                                  elapsed_ms={"segment": (t1 - t0) * 1e3, "instances": 0.0, "total": (t1 - t0) * 1e3})
     res = extract_instances(seg.mask, rgb, params)
+    # The mask returned is the segmentation's foreground near the accepted cables: what the instance stage
+    # rejected (specks, edges, frame artefacts) is not reported as cable.
+    res.mask = (seg.mask & support_mask(res.instances, seg.mask.shape)) if res.ok else seg.mask
     t2 = time.perf_counter()
-    res.mask = seg.mask
     res.elapsed_ms = {"segment": (t1 - t0) * 1e3, "instances": (t2 - t1) * 1e3, "total": (t2 - t0) * 1e3}
     return res

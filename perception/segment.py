@@ -9,7 +9,8 @@ image (None, wrong shape or dtype, empty, constant colour such as all-white, NaN
   thresholded at 0.5.
 - Classical: for plain backgrounds. The background is estimated by a median filter wider than any cable, and a
   pixel is foreground when its colour (Lab) is far from that background; the threshold adapts to the image (Otsu
-  on the distance, floored); parts wider than any cable are cut away (`remove_thick`: a gripper or a connector
+  on the distance, floored); pixels that are the background in shadow (a darker copy of its colour) are not
+  cable; parts wider than any cable are cut away (`remove_thick`: a gripper or a connector
   touching a cable), and of the rest thin elongated components survive, compact blobs and specks do not.
 
 Which one runs is chosen by name (`segment(rgb, method=…)`), e.g. from the cell config's perception section.
@@ -82,12 +83,32 @@ def remove_thick(mask: np.ndarray, max_width_px: float) -> np.ndarray:
     return out
 
 
+def shadow_like(rgb: np.ndarray, background: np.ndarray, max_residual: float,
+                gain_range: tuple[float, float] = (0.5, 0.97)) -> np.ndarray:
+    """Pixels that look like the background in shadow: a darker copy of its colour (H×W bool).
+
+    A shadow scales the light reaching the surface, so a shadowed pixel p ≈ k·b (RGB, b the local background)
+    with a gain k < 1 and little else changed. p is shadow-like when the best gain k = ⟨p, b⟩/⟨b, b⟩ lies in
+    `gain_range` and the rest, |p − k·b| / |b|, is below `max_residual`. A cable differs in hue (a residual) or
+    is far darker than a shadow (black and dark cables: k below the range).
+    """
+    p = rgb.astype(np.float32)
+    b = background.astype(np.float32) + 1.0
+    bb = (b * b).sum(axis=-1)
+    k = (p * b).sum(axis=-1) / bb
+    residual = np.sqrt(((p - k[..., None] * b) ** 2).sum(axis=-1) / bb)
+    return (k >= gain_range[0]) & (k <= gain_range[1]) & (residual < max_residual)
+
+
 def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_contrast: float = 12.0,
-                      min_area_px: int = 60) -> SegmentationResult:
+                      min_area_px: int = 60, shadow_residual: float = 0.05) -> SegmentationResult:
     """Cables as thin structures that differ in colour from the local background (plain-ish backgrounds).
 
     max_cable_width_px: widest cable expected (full-resolution px); sets the background filter size.
     min_contrast: the least Lab distance (ΔE-like units) counted as foreground.
+    shadow_residual: pixels that are the background in shadow within this residual are not foreground
+    (`shadow_like`; 0 keeps them). Cables cast soft shadows beside themselves, which would widen the mask
+    and shift the centreline toward the shadow.
     """
     t0 = time.perf_counter()
     reason = check_image(rgb)
@@ -96,18 +117,22 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
     h, w = rgb.shape[:2]
     scale = min(1.0, 320.0 / max(h, w))
     small = cv2.resize(rgb, (max(16, int(w * scale)), max(16, int(h * scale))), interpolation=cv2.INTER_AREA)
-    lab = cv2.cvtColor(small, cv2.COLOR_RGB2LAB).astype(np.float32)
     k = int(max_cable_width_px * scale * 2) | 1
     k = max(5, k)
-    bg = np.stack([cv2.medianBlur(np.ascontiguousarray(cv2.cvtColor(small, cv2.COLOR_RGB2LAB)[..., c]), k)
-                   for c in range(3)], axis=-1).astype(np.float32)
+    lab8 = cv2.cvtColor(small, cv2.COLOR_RGB2LAB)
+    bg8 = np.stack([cv2.medianBlur(np.ascontiguousarray(lab8[..., c]), k) for c in range(3)], axis=-1)
+    bg = bg8.astype(np.float32)
+    lab = lab8.astype(np.float32)
     dist = np.linalg.norm((lab - bg) * np.float32([0.6, 1.0, 1.0]), axis=-1)
     d8 = np.clip(dist * 4, 0, 255).astype(np.uint8)
     otsu, _ = cv2.threshold(d8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     thr = max(min_contrast, otsu / 4.0)
-    fg = (dist > thr).astype(np.uint8) * 255
-    fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    fg = dist > thr
+    if shadow_residual > 0:
+        fg &= ~shadow_like(small, cv2.cvtColor(bg8, cv2.COLOR_LAB2RGB), shadow_residual)
+    fg = fg.astype(np.uint8) * 255
     min_area = max(4, int(min_area_px * scale * scale))
+    fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     fg = _clean(fg, min_area, min_elongation=6.0)  # compact blobs go whole, before they are cut into slivers
     fg = remove_thick(fg, max_cable_width_px * scale)
     fg = _clean(fg, min_area, min_elongation=6.0)

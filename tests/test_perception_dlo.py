@@ -158,3 +158,40 @@ def test_spline_sampling_and_tangent():
     assert np.linalg.norm(mid - np.array([320, 240])) < 3.0
     t = inst.tangent(0.5)
     assert abs(abs(t @ (np.array([440, 360]) / np.hypot(440, 360))) - 1) < 1e-3
+
+
+def test_a_path_along_the_image_border_is_an_artefact():
+    edge = np.stack([np.linspace(20, 620, 300), np.full(300, 1.5)], axis=1)  # a dark frame line at the top
+    m = _draw([edge, _curve("arc")], width=4)
+    res = extract_instances(m)
+    assert res.ok and len(res.instances) == 1
+    assert _dist_to_curve(res.instances[0].points, _curve("arc")).max() < 3.0
+
+
+def test_an_edge_between_two_surfaces_is_not_a_cable():
+    """The mask holds a cable and a thin band on a step edge (a sheet of paper ending): with the image, the
+    instance stage keeps only what differs from the surface on both sides."""
+    rgb = np.full((480, 640, 3), 200, np.uint8)
+    rgb[300:] = 90  # a darker surface below row 300
+    cable = _curve("arc")
+    cv2.polylines(rgb, [np.round(cable).astype(np.int32).reshape(-1, 1, 2)], False, (30, 60, 200), 9, cv2.LINE_AA)
+    rgb[298:304, 40:260] = 140  # the edge's blurred transition, where a segmenter fires
+    band = np.stack([np.linspace(40, 260, 200), np.full(200, 300.5)], axis=1)
+    m = _draw([cable, band], width=6)
+    without_image = extract_instances(m)
+    with_image = extract_instances(m, rgb)
+    assert len(without_image.instances) == 2
+    assert with_image.ok and len(with_image.instances) == 1
+    assert _dist_to_curve(with_image.instances[0].points, cable).max() < 3.0
+
+
+def test_perceive_dlo_reports_the_mask_of_the_accepted_cables():
+    from perception.dlo import perceive_dlo
+
+    rgb = np.full((480, 640, 3), 220, np.uint8)
+    cable = _curve("s")
+    cv2.polylines(rgb, [np.round(cable).astype(np.int32).reshape(-1, 1, 2)], False, (200, 40, 30), 9, cv2.LINE_AA)
+    rgb[2:6, 30:600] = 60  # a dark strip hugging the frame: segmented, rejected as a border artefact
+    res = perceive_dlo(rgb, method="classical")
+    assert res.ok and len(res.instances) == 1
+    assert res.mask[:10].sum() == 0 and (res.mask > 0).sum() > 0.8 * 9 * 560

@@ -100,3 +100,32 @@ def test_remove_thick_cuts_a_blob_off_a_cable():
     assert out[70:131, 120:181].max() == 0  # the blob is gone
     assert out[100, 20] == 255 and out[100, 280] == 255  # the cable on both sides stays
     assert np.array_equal(remove_thick(out, 20), out)  # nothing thick left: unchanged
+
+
+def test_a_cables_drop_shadow_is_not_foreground():
+    """A red cable 9 px wide with a soft shadow 5 px beside it: the mask keeps the cable, not the shadow."""
+    bg = np.array([225, 228, 222], np.float32)
+    rgb = np.broadcast_to(bg, (240, 320, 3)).copy()
+    t = np.linspace(0, 1, 200)
+    pts = np.stack([30 + 260 * t, 120 + 60 * np.sin(2 * np.pi * t)], axis=1)
+    shade = np.zeros((240, 320), np.float32)
+    cv2.polylines(shade, [np.round(pts + [0, 6]).astype(np.int32).reshape(-1, 1, 2)], False, 1.0, 9, cv2.LINE_AA)
+    shade = cv2.GaussianBlur(shade, (0, 0), 2.0)
+    rgb *= (1 - 0.35 * shade)[..., None]  # the surface in shadow: the same colour, darker
+    rgb = np.clip(rgb + np.random.default_rng(1).normal(0, 2, rgb.shape), 0, 255).astype(np.uint8)
+    gt = np.zeros((240, 320), np.uint8)
+    poly = np.round(pts).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(rgb, [poly], False, (200, 40, 30), 9, cv2.LINE_AA)
+    cv2.polylines(gt, [poly], False, 1, 9)
+    with_shadow = segment_classical(rgb, shadow_residual=0.0).mask > 0
+    without = segment_classical(rgb).mask > 0
+    gt = gt.astype(bool)
+    shadow_only = (shade > 0.3) & ~cv2.dilate(gt.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    assert (with_shadow & shadow_only).sum() > 0.3 * shadow_only.sum()  # the shadow alone would be found …
+    assert (without & shadow_only).sum() < 0.05 * shadow_only.sum()  # … and is cut away
+    assert _iou(without, gt) > 0.8 > _iou(with_shadow, gt)
+
+
+def test_a_black_cable_is_not_taken_for_a_shadow():
+    rgb, gt = _scene(bg=(225, 225, 220), colour=(25, 25, 25))
+    assert _iou(segment_classical(rgb).mask, gt) > 0.7
