@@ -56,6 +56,8 @@ class DloParams:
     gap_factor: float = 5.0  # free ends closer than gap_factor·radius (+6 px) and aligned are bridged
     gap_max_angle_deg: float = 35.0
     smoothing_px: float = 0.7  # σ of the spline's smoothing, px
+    subpixel: bool = True  # re-centre each spline between the mask's edges (`centre_on_mask`) and refit it …
+    subpixel_smoothing_px: float = 0.3  # … with this σ
     half_res_min_radius_px: float = 3.0  # skeletonise at half resolution when cables are at least this thick
     max_mask_fraction: float = 0.5  # a mask covering more of the image than this is not a cable mask
     border_margin_px: float = 3.0  # a path running within this of the image border …
@@ -236,6 +238,45 @@ def _extend_to_mask_edge(p: np.ndarray, d: np.ndarray, m: np.ndarray, max_len: f
             break
         last = q
     return last
+
+
+def centre_on_mask(points: np.ndarray, tangents: np.ndarray, m: np.ndarray, radius: float,
+                   step: float = 0.25) -> np.ndarray:
+    """Points moved along their normals to the midpoint of the mask's two edges, to a fraction of a pixel.
+
+    m: H×W mask, bool or float32 in [0, 1].
+
+    The edges are where the bilinearly interpolated mask crosses 0.5 on the normal line, within radius + 3 px;
+    the skeleton, by contrast, lies on the pixel grid and leans toward the rounder side of a curved band. A
+    point keeps its place when it is off the mask, when no edge lies within reach (wider than a cable there: a
+    crossing, cables touching) or when the section is wider than 2·radius + 2 px. The two end points keep theirs.
+    """
+    mf = m if m.dtype == np.float32 else m.astype(np.float32)  # callers with many cables convert once
+    nrm = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
+    reach = radius + 3.0
+    offs = np.arange(-reach, reach + 1e-9, step, dtype=np.float64)
+    q = points[:, None, :] + offs[None, :, None] * nrm[:, None, :]
+    v = cv2.remap(mf, q[..., 0].astype(np.float32), q[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    c = len(offs) // 2
+    outside = v < 0.5
+    # lo: the last outside sample before the centre; hi: the first outside sample after it.
+    left = outside[:, :c][:, ::-1]
+    right = outside[:, c + 1:]
+    has_lo, has_hi = left.any(axis=1), right.any(axis=1)
+    lo = c - 1 - left.argmax(axis=1)
+    hi = c + 1 + right.argmax(axis=1)
+    rows = np.arange(len(points))
+    lo_c, hi_c = np.clip(lo, 0, len(offs) - 2), np.clip(hi, 1, len(offs) - 1)
+    v_lo, v_lo1 = v[rows, lo_c], v[rows, lo_c + 1]
+    v_hi, v_hi1 = v[rows, hi_c], v[rows, hi_c - 1]
+    a = offs[lo_c] + (0.5 - v_lo) / np.maximum(v_lo1 - v_lo, 1e-6) * step
+    b = offs[hi_c - 1] + (v_hi1 - 0.5) / np.maximum(v_hi1 - v_hi, 1e-6) * step
+    ok = ~outside[:, c] & has_lo & has_hi & (b - a <= 2 * radius + 2)
+    ok[[0, -1]] = False
+    out = points.copy()
+    out[ok] += (0.5 * (a + b))[ok, None] * nrm[ok]
+    return out
 
 
 def _fit_spline(points: np.ndarray, spacing: float, smoothing: float) -> tuple[np.ndarray, tuple | None, float]:
@@ -492,6 +533,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     polylines = _bridge_gaps(polylines, dt, p, deadline)
 
     instances = []
+    m_f32 = None
     for pts in polylines:
         if time.perf_counter() > deadline:
             raise _Timeout
@@ -512,7 +554,18 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
             if np.linalg.norm(tip - end) > 0.25:
                 ext = np.stack([end + d * t for t in np.arange(0.0, np.linalg.norm(tip - end), 1.0)[1:]] + [tip])
                 pts = np.concatenate([ext[::-1], pts]) if at_start else np.concatenate([pts, ext])
-        out, tck, length = _fit_spline(pts, p.spacing_px, p.smoothing_px)
+        smoothing = p.smoothing_px
+        if p.subpixel and len(pts) >= 8:
+            # Re-centre the path between the mask's edges (every 3 px), then fit the spline lightly smoothed.
+            q = _resample(pts, 3.0)
+            k = np.arange(len(q))
+            t = q[np.minimum(k + 2, len(q) - 1)] - q[np.maximum(k - 2, 0)]
+            t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
+            if m_f32 is None:
+                m_f32 = m.astype(np.float32)
+            pts = centre_on_mask(q, t, m_f32, max(r, 1.0))
+            smoothing = p.subpixel_smoothing_px
+        out, tck, length = _fit_spline(pts, p.spacing_px, smoothing)
         if length < p.min_length_px or len(out) < 2 or _border_share(out, w, h, p.border_margin_px) > p.max_border_share:
             continue
         inst = CableInstance(points=out, radius_px=r, tck=tck, length_px=length)

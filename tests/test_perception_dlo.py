@@ -195,3 +195,34 @@ def test_perceive_dlo_reports_the_mask_of_the_accepted_cables():
     res = perceive_dlo(rgb, method="classical")
     assert res.ok and len(res.instances) == 1
     assert res.mask[:10].sum() == 0 and (res.mask > 0).sum() > 0.8 * 9 * 560
+
+
+def test_centreline_is_centred_between_the_mask_edges_to_a_fraction_of_a_pixel():
+    """A band whose centre lies between pixel rows/columns: the skeleton sits on the grid, the re-centred spline
+    on the band's true centre (what multi-view 3D and the tip corrections need)."""
+    arc = _curve("arc", n=4000) + [0.37, 0.29]  # dense: distances to its vertices are distances to the curve
+    m = _draw([arc], width=8)
+    errs = {}
+    for sub in (False, True):
+        res = extract_instances(m, params=DloParams(subpixel=sub))
+        assert res.ok and len(res.instances) == 1
+        pts = res.instances[0].points[3:-3]  # the ends are re-grown along the tangent, not centred
+        errs[sub] = float(np.mean(_dist_to_curve(pts, arc)))
+    assert errs[True] < 0.25 and errs[True] < 0.7 * errs[False]  # measured: 0.18 vs 0.32 px
+
+
+def test_centre_on_mask_moves_points_onto_a_straight_bands_axis():
+    from perception.dlo import centre_on_mask
+
+    m = np.zeros((100, 200), np.uint8)
+    cv2.fillPoly(m, [np.round(np.array([[10, 46.3], [190, 46.3], [190, 54.3], [10, 54.3]]) * 16).astype(np.int32)],
+                 1, cv2.LINE_8, 4)
+    pts = np.stack([np.linspace(30, 170, 15), np.full(15, 49.0)], axis=1)
+    out = centre_on_mask(pts, np.tile([1.0, 0.0], (15, 1)), m > 0, radius=4.0)
+    rows = np.nonzero(m[:, 100])[0]
+    axis = (rows[0] + rows[-1]) / 2.0  # the rasterised band's axis (a binary mask of a level band is whole rows)
+    assert abs(axis - 49.0) >= 1.0
+    assert np.allclose(out[1:-1, 1], axis, atol=0.05) and np.allclose(out[:, 0], pts[:, 0])
+    assert out[0, 1] == 49.0 and out[-1, 1] == 49.0  # the ends keep their place
+    off = pts + [0, 40]  # off the band: nothing to centre on
+    assert np.array_equal(centre_on_mask(off, np.tile([1.0, 0.0], (15, 1)), m > 0, radius=4.0), off)
