@@ -411,7 +411,8 @@ def bench_speed(segmenter, limit=30):
 
 
 def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.jpg")):
-    """Overlays for the docs: real dev photos through the learned pipeline (mask tinted, splines, endpoints)."""
+    """Overlays for the docs: real dev photos through both pipelines (mask tinted, splines, endpoints), as
+    perception_<stem>_<segmenter>.png."""
     from perception.annotate import draw_instances
 
     out = Path(out_dir)
@@ -421,11 +422,12 @@ def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.j
         if bgr is None:
             continue
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        r = perceive_dlo(rgb, segmenter=segmenter)
-        ov = draw_instances(rgb, r.instances, r.mask)
-        path = out / f"perception_{Path(name).stem}.png"
-        cv2.imwrite(str(path), cv2.cvtColor(ov, cv2.COLOR_RGB2BGR))
-        console.print(f"wrote {path} ({len(r.instances)} cables)")
+        for seg_name, method in (("classical", "classical"), ("learned", "learned")):
+            r = perceive_dlo(rgb, segmenter=segmenter if method == "learned" else None, method=method)
+            ov = draw_instances(rgb, r.instances, r.mask)
+            path = out / f"perception_{Path(name).stem}_{seg_name}.png"
+            cv2.imwrite(str(path), cv2.cvtColor(ov, cv2.COLOR_RGB2BGR))
+            console.print(f"wrote {path} ({len(r.instances)} cables)")
 
 
 def main():

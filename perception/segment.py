@@ -49,17 +49,24 @@ def check_image(rgb: Any) -> str | None:
 
 
 def _clean(mask: np.ndarray, min_area: int, min_elongation: float) -> np.ndarray:
-    """Drop components smaller than `min_area` px or less elongated (length²/area) than `min_elongation`."""
+    """Drop components smaller than `min_area` px or less elongated (length²/area) than `min_elongation`.
+
+    A component touching the image border needs only half the elongation: the frame cuts it, so what is seen
+    may be the short end of a wire (a stub sticking out of the gripper into the camera's view).
+    """
+    H, W = mask.shape[:2]
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     keep = np.zeros(n, bool)
     for i in range(1, n):
         area = stats[i, cv2.CC_STAT_AREA]
         if area < min_area:
             continue
-        w, h = stats[i, cv2.CC_STAT_WIDTH], stats[i, cv2.CC_STAT_HEIGHT]
+        x, y, w, h = (stats[i, c] for c in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH,
+                                             cv2.CC_STAT_HEIGHT))
+        cut = x == 0 or y == 0 or x + w == W or y + h == H
         # A cable's bounding-box diagonal is long relative to its area / diagonal (its width).
         diag = float(np.hypot(w, h))
-        if diag * diag / area < min_elongation:
+        if diag * diag / area < (min_elongation / 2 if cut else min_elongation):
             continue
         keep[i] = True
     return (keep[labels] * 255).astype(np.uint8)

@@ -58,6 +58,8 @@ class ScanCable(Skill):
         settle_s: float = Field(0.1, ge=0, description="cell seconds to wait before each image")
         min_length_m: float = Field(0.05, gt=0, description="a shorter 3D shape is not believed, m")
         max_height_m: float = Field(0.05, gt=0, description="the wire lies at most this high above the anchor, m")
+        max_fit_m: float = Field(0.005, gt=0, description="the eq. 4 spline may depart this far (RMS) from its "
+                                                           "triangulated samples, m")
 
     causes = ("cable_not_found", "shape_not_found")
 
@@ -105,7 +107,10 @@ class ScanCable(Skill):
         if len(views) < 2:
             why = first_image[1].reason if first_image and not first_image[1].ok else "no matching cable"
             self.fail("cable_not_found", f"{len(views)} of {p.views} views saw the target cable ({why})")
-        shape = triangulate_cable(views)
+        # The stored wire runs out of the warehouse views, so the matched samples have gaps the eq. 4 spline
+        # bridges: its fit check is looser here than triangulate_cable's default (2 mm); the reprojection check
+        # into every view still guards the result.
+        shape = triangulate_cable(views, max_fit_m=p.max_fit_m)
         if not shape.ok:
             self.fail("shape_not_found", shape.reason or "triangulation failed")
         points = orient_to_tip(shape.evaluate(300), anchor)

@@ -129,3 +129,15 @@ def test_a_cables_drop_shadow_is_not_foreground():
 def test_a_black_cable_is_not_taken_for_a_shadow():
     rgb, gt = _scene(bg=(225, 225, 220), colour=(25, 25, 25))
     assert _iou(segment_classical(rgb).mask, gt) > 0.7
+
+
+def test_a_wire_stub_entering_from_the_frame_is_kept_a_blob_of_its_shape_inside_is_not():
+    """A wire sticking 50 px into a gripper camera's view from the bottom edge is 5× longer than wide; the same
+    shape in the middle of the image is a compact blob (a screw, a label) and is dropped."""
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[:] = (50, 48, 38)
+    rgb[190:240, 150:160] = (230, 30, 20)  # from the bottom edge
+    rgb[60:110, 60:70] = (230, 30, 20)  # the same bar, inside
+    mask = segment_classical(rgb).mask > 0
+    assert mask[195:240, 152:158].mean() > 0.9
+    assert mask[60:110, 60:70].sum() == 0
