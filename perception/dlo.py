@@ -588,18 +588,18 @@ def _border_share(points: np.ndarray, w: int, h: int, margin: float) -> float:
 def contrast_support(inst: CableInstance, rgb: np.ndarray, min_contrast: float, gap_px: float = 2.5) -> float:
     """Share of a cable's length whose centre colour differs from the surface on *both* sides.
 
-    At points every 2 px along the spline, the (3×3-averaged) colour on the centreline is compared in Lab (L
-    weighted 0.6, so that shading counts less than hue) with the colours one radius + `gap_px` to the left and
+    At the instance's points (every `spacing_px` along the spline), the (3×3-averaged) colour on the centreline
+    is compared in Lab (L weighted 0.6, so that shading counts less than hue) with the colours one radius + `gap_px` to the left and
     to the right; a point supports the cable when the centre colour is farther than `min_contrast` from every
     mix of the two side colours. A cable lying on a surface differs from it on both sides; a step edge (a table
     or a sheet of paper ending) or a shadow's border is one side, the other, or a blend of the two across the
     blurred transition.
     """
     h, w = rgb.shape[:2]
-    n = max(3, int(inst.length_px / 2.0))
-    u = np.linspace(0.0, 1.0, n)
-    c = inst.sample(u)
-    t = inst.tangent(u)
+    c = inst.points  # every `spacing_px` along the spline
+    n = len(c)
+    t = np.gradient(c, axis=0) if n >= 2 else np.array([[1.0, 0.0]])
+    t = t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
     nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
     off = inst.radius_px + gap_px
     pts = np.concatenate([c, c + nrm * off, c - nrm * off])
