@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from models.synth import _background, _clutter, _degrade  # noqa: E402  (procedural backgrounds for renders)
-from perception.dlo import extract_instances, perceive_dlo  # noqa: E402
+from perception.dlo import DloParams, extract_instances, perceive_dlo  # noqa: E402
 from perception.metrics import mask_iou, score_instances  # noqa: E402
 from perception.segment import LearnedSegmenter  # noqa: E402
 from perception.tip import gripper_camera_correction, grasped_instance, select_tip, side_camera_correction  # noqa: E402
@@ -387,6 +387,13 @@ def bench_speed(segmenter, limit=30):
         extract_instances(gt_mask)
         inst_gt_ms.append((time.perf_counter() - t0) * 1e3)
     rows.append(("instances + splines (ground-truth mask)", "—", inst_gt_ms))
+    plain = DloParams(subpixel=False)  # the same stage without the sub-pixel centring, as a baseline in this run
+    plain_ms = []
+    for name, rgb, gt_mask, _ in items:
+        t0 = time.perf_counter()
+        extract_instances(gt_mask, params=plain)
+        plain_ms.append((time.perf_counter() - t0) * 1e3)
+    rows.append(("  … without the sub-pixel centring", "—", plain_ms))
     for threads in (1, 2):
         torch.set_num_threads(threads)
         seg_ms, inst_ms, total_ms = [], [], []
