@@ -161,8 +161,9 @@ def _walk_cycle(adj: sparse.csr_matrix, nodes: np.ndarray) -> np.ndarray:
     return np.array(order, np.int64)
 
 
-def _resample(points: np.ndarray, spacing: float) -> np.ndarray:
-    """Polyline resampled every `spacing` px of arc length (first and last points kept)."""
+def resample_polyline(points: np.ndarray, spacing: float = 1.0) -> np.ndarray:
+    """Polyline (N×2) resampled every `spacing` px of arc length (first and last points kept)."""
+    points = np.asarray(points, float)
     seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     if s[-1] <= 0:
@@ -170,6 +171,26 @@ def _resample(points: np.ndarray, spacing: float) -> np.ndarray:
     n = max(2, int(np.ceil(s[-1] / spacing)) + 1)
     t = np.linspace(0, s[-1], n)
     return np.stack([np.interp(t, s, points[:, 0]), np.interp(t, s, points[:, 1])], axis=1)
+
+
+def point_to_polyline(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distance of each point (N×2) to the polyline (M×2, M ≥ 1), and whether its nearest point is one of the
+    line's two ends approached from beyond, i.e. the point projects past an end; never for a one-point line)."""
+    pts = np.asarray(points, float)
+    line = np.asarray(line, float)
+    if len(line) == 1:
+        return np.linalg.norm(pts - line[0], axis=1), np.zeros(len(pts), bool)
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    L2 = np.maximum((ab**2).sum(axis=1), 1e-12)
+    t_raw = ((pts[:, None, :] - a[None]) * ab[None]).sum(axis=2) / L2[None]
+    t = np.clip(t_raw, 0, 1)
+    proj = a[None] + t[..., None] * ab[None]
+    d = np.linalg.norm(pts[:, None, :] - proj, axis=2)
+    k = d.argmin(axis=1)
+    rows = np.arange(len(pts))
+    beyond = ((k == 0) & (t_raw[rows, k] < 0)) | ((k == len(ab) - 1) & (t_raw[rows, k] > 1))
+    return d[rows, k], beyond
 
 
 def _end_direction(pts: np.ndarray, at_start: bool, skip: float, window: float) -> np.ndarray:
@@ -285,7 +306,7 @@ def _fit_spline(points: np.ndarray, spacing: float, smoothing: float) -> tuple[n
     The input is first resampled evenly (every spacing/2 px), so the spline parameter u (chord length of that
     resampling) is the arc-length fraction to within the smoothing.
     """
-    pts = _resample(points, max(1.0, spacing / 2))
+    pts = resample_polyline(points, max(1.0, spacing / 2))
     if len(pts) < 2:
         return pts, None, 0.0
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
@@ -297,7 +318,7 @@ def _fit_spline(points: np.ndarray, spacing: float, smoothing: float) -> tuple[n
     try:
         tck, _ = splprep([pts[:, 0], pts[:, 1]], u=u, k=k, s=len(pts) * smoothing**2, quiet=2)
     except Exception:  # FITPACK on a degenerate curve: keep the polyline
-        return _resample(pts, spacing), None, float(s[-1])
+        return resample_polyline(pts, spacing), None, float(s[-1])
     from scipy.interpolate import splev
 
     n = max(2, int(np.ceil(s[-1] / spacing)) + 1)
@@ -539,7 +560,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
             raise _Timeout
         if np.linalg.norm(np.diff(pts, axis=0), axis=1).sum() < 0.5 * p.min_length_px:
             continue  # far too short even after re-growing its ends: not worth a spline
-        pts = _resample(pts, 1.0)
+        pts = resample_polyline(pts, 1.0)
         xy = np.clip(np.round(pts).astype(int), 0, [w - 1, h - 1])
         r = float(np.median(dt[xy[:, 1], xy[:, 0]]))
         # The skeleton's last ~radius bends toward a corner of a square-cut end: cut it off, then re-grow the
@@ -557,7 +578,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         smoothing = p.smoothing_px
         if p.subpixel and len(pts) >= 8:
             # Re-centre the path between the mask's edges (every 3 px), then fit the spline lightly smoothed.
-            q = _resample(pts, 3.0)
+            q = resample_polyline(pts, 3.0)
             k = np.arange(len(q))
             t = q[np.minimum(k + 2, len(q) - 1)] - q[np.maximum(k - 2, 0)]
             t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
@@ -566,10 +587,13 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
             pts = centre_on_mask(q, t, m_f32, max(r, 1.0))
             smoothing = p.subpixel_smoothing_px
         out, tck, length = _fit_spline(pts, p.spacing_px, smoothing)
-        if length < p.min_length_px or len(out) < 2 or _border_share(out, w, h, p.border_margin_px) > p.max_border_share:
+        if length < p.min_length_px or len(out) < 2:
             continue
+        if _border_share(out, w, h, p.border_margin_px) > p.max_border_share:
+            continue  # runs along the frame: an edge or vignetting, not a cable
         inst = CableInstance(points=out, radius_px=r, tck=tck, length_px=length)
-        if use_rgb and p.min_contrast_support > 0 and contrast_support(inst, rgb, p.min_contrast) < p.min_contrast_support:
+        if (use_rgb and p.min_contrast_support > 0
+                and contrast_support(inst, rgb, p.min_contrast) < p.min_contrast_support):
             continue  # differs from the surface on at most one side: an edge, a seam or a shadow, not a cable
         instances.append(inst)
     instances.sort(key=lambda c: -c.length_px)
@@ -589,11 +613,11 @@ def contrast_support(inst: CableInstance, rgb: np.ndarray, min_contrast: float, 
     """Share of a cable's length whose centre colour differs from the surface on *both* sides.
 
     At the instance's points (every `spacing_px` along the spline), the (3×3-averaged) colour on the centreline
-    is compared in Lab (L weighted 0.6, so that shading counts less than hue) with the colours one radius + `gap_px` to the left and
-    to the right; a point supports the cable when the centre colour is farther than `min_contrast` from every
-    mix of the two side colours. A cable lying on a surface differs from it on both sides; a step edge (a table
-    or a sheet of paper ending) or a shadow's border is one side, the other, or a blend of the two across the
-    blurred transition.
+    is compared in Lab (L weighted 0.6, so that shading counts less than hue) with the colours one radius +
+    `gap_px` to the left and to the right; a point supports the cable when the centre colour is farther than
+    `min_contrast` from every mix of the two side colours. A cable lying on a surface differs from it on both
+    sides; a step edge (a table or a sheet of paper ending) or a shadow's border is one side, the other, or a
+    blend of the two across the blurred transition.
     """
     h, w = rgb.shape[:2]
     c = inst.points  # every `spacing_px` along the spline

@@ -18,35 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-
-def resample_polyline(points: np.ndarray, step: float = 1.0) -> np.ndarray:
-    """Polyline (N×2) resampled every `step` px of arc length."""
-    p = np.asarray(points, float)
-    if len(p) < 2:
-        return p
-    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    if s[-1] <= 0:
-        return p[:1]
-    t = np.linspace(0, s[-1], max(2, int(np.ceil(s[-1] / step)) + 1))
-    return np.stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])], axis=1)
-
-
-def point_to_polyline(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(distance of each point to the polyline, and whether its nearest point is one of the line's two ends
-    approached from beyond, i.e. the point projects past an end)."""
-    pts = np.asarray(points, float)
-    a, b = line[:-1], line[1:]
-    ab = b - a
-    L2 = np.maximum((ab**2).sum(axis=1), 1e-12)
-    t_raw = ((pts[:, None, :] - a[None]) * ab[None]).sum(axis=2) / L2[None]
-    t = np.clip(t_raw, 0, 1)
-    proj = a[None] + t[..., None] * ab[None]
-    d = np.linalg.norm(pts[:, None, :] - proj, axis=2)
-    k = d.argmin(axis=1)
-    rows = np.arange(len(pts))
-    beyond = ((k == 0) & (t_raw[rows, k] < 0)) | ((k == len(ab) - 1) & (t_raw[rows, k] > 1))
-    return d[rows, k], beyond
+from perception.dlo import point_to_polyline, resample_polyline
 
 
 def mask_iou(pred: np.ndarray, gt: np.ndarray) -> tuple[int, int]:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from perception.dlo import point_to_polyline
 from perception.types import CableInstance, GripperCorrection, SideCorrection, TipEstimate
 
 
@@ -58,17 +59,6 @@ def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | N
         if fit is not None:
             return fit
     return p0, d0
-
-
-def _dist_to_polyline(px: np.ndarray, line: np.ndarray) -> np.ndarray:
-    """Distance of each pixel (N×2) to a polyline (M×2, M ≥ 1)."""
-    if len(line) == 1:
-        return np.linalg.norm(px - line[0], axis=1)
-    a, ab = line[:-1], np.diff(line, axis=0)
-    L2 = np.maximum((ab**2).sum(axis=1), 1e-12)
-    t = np.clip(((px[:, None, :] - a[None]) * ab[None]).sum(axis=2) / L2[None], 0.0, 1.0)
-    d2 = ((px[:, None, :] - (a[None] + t[..., None] * ab[None])) ** 2).sum(axis=2)
-    return np.sqrt(d2.min(axis=1))
 
 
 def fit_end_to_mask(mask: np.ndarray, tip_px: np.ndarray, direction_px: np.ndarray, radius_px: float,
@@ -115,7 +105,7 @@ def fit_end_to_mask(mask: np.ndarray, tip_px: np.ndarray, direction_px: np.ndarr
         line = np.asarray(centreline, float).reshape(-1, 2)
         line = line[np.linalg.norm(line - tip, axis=1) <= reach + 4.0 * r]
         if len(line):
-            near_line = _dist_to_polyline(pix, line) <= r + 2.0
+            near_line = point_to_polyline(pix, line)[0] <= r + 2.0
     coef = None  # the centreline n(t) in the current frame, from the previous round
     for _ in range(max(1, iterations)):
         nrm = np.array([-d[1], d[0]])

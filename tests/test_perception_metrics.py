@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perception.metrics import mask_iou, point_to_polyline, score_instances
+from perception.dlo import point_to_polyline
+from perception.metrics import mask_iou, score_instances
 
 
 def _line(x0, y0, x1, y1, n=50):
