@@ -166,14 +166,10 @@ def select_tip(instances: list[CableInstance], toward: tuple[float, float] = (0.
             p, d = tip_of(instances[i], at_start)
             score = float(p @ t)
             if best is None or score > best[0]:
-                best = (score, p, d, i)
-    _, p, d, i = best
+                best = (score, p, d, i, at_start)
+    _, p, d, i, at_start = best
     if mask is not None:
-        inst = instances[i]
-        fit = fit_end_to_mask(mask, p, d, inst.radius_px, centreline=inst.points,
-                              max_window_px=0.6 * max(inst.length_px, 1e-6))
-        if fit is not None:
-            p, d = fit
+        p, d = tip_of(instances[i], at_start, mask=mask)
     return TipEstimate(ok=True, point_px=p, direction_px=d, instance_index=i)
 
 
