@@ -12,6 +12,8 @@ Parts:
   views at 0.25–0.35 m; RGB → segmentation → instance → `triangulate_cable`; RMS 3D error vs the true curve.
 - tip: a grasped cable's stick-out rendered in the gripper camera (fixed depth) and the side camera (unknown
   scale): `select_tip` + both corrections of seed 001 §V; tip position error and direction error.
+- scan: the scan_cable skill on randomised simulated cells (the cell's own segmenter and cameras): the 3D
+  model's distance to the true centreline, its tip error and its tangent where grasp takes the wire.
 - speed: per 640×480 photo, the instance + spline stage and the full pipeline with the learned segmenter.
 Simulator/render ground truth is used here only, never by perception itself.
 """
@@ -417,6 +419,53 @@ def bench_speed(segmenter, limit=30):
     console.print(t)
 
 
+def bench_scan(worlds=12, views=3, first_seed=100):
+    """scan_cable end to end on `worlds` randomised sim cells (seeds first_seed…): 3D model vs the true wire."""
+    import py_trees
+    from py_trees.common import Status
+
+    from cell.config import load_cell_config
+    from cell.devices.sim import open_sim_cell
+    from skills import keys
+    from skills.base import _NullSink
+    from skills.registry import get
+
+    rows, fails = [], 0
+    for seed in track(range(first_seed, first_seed + worlds), description="scan", console=console):
+        py_trees.blackboard.Blackboard.storage.clear()
+        cell = open_sim_cell(load_cell_config("sim"), seed=seed)
+        try:
+            skill = get("scan_cable")({"views": views})
+            skill.setup(cell=cell, sink=_NullSink())
+            skill.tick_once()
+            while skill.status == Status.RUNNING:
+                cell.clock.advance(1 / 50)
+                skill.tick_once()
+            if skill.status != Status.SUCCESS:
+                fails += 1
+                continue
+            model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
+            truth = cell.truth.centreline()
+        finally:
+            cell.close()
+        d = np.linalg.norm(model.points[:, None, :] - truth[None, :, :], axis=2).min(axis=1)
+        s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(truth, axis=0), axis=1))]
+        a, b = (np.array([np.interp(s[-1] - x, s, truth[:, k]) for k in range(3)]) for x in (0.035, 0.025))
+        t = (b - a) / np.linalg.norm(b - a)
+        ang = np.degrees(np.arccos(min(1.0, float(model.tangent_at(0.03) @ t))))
+        rows.append((np.median(d) * 1e3, np.linalg.norm(model.tip - truth[-1]) * 1e3, ang))
+    t = Table(title=f"scan_cable on {worlds} randomised sim cells ({views} views, seeds {first_seed}…)")
+    for c in ("figure", "mean", "median", "max"):
+        t.add_column(c)
+    r = np.array(rows).reshape(-1, 3)
+    for k, label in enumerate(("median distance to the true wire, mm", "tip error, mm",
+                               "tangent 3 cm from the tip, °")):
+        if len(r):
+            t.add_row(label, f"{r[:, k].mean():.2f}", f"{np.median(r[:, k]):.2f}", f"{r[:, k].max():.2f}")
+    console.print(t)
+    console.print(f"scan failures: {fails}/{worlds}")
+
+
 def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.jpg")):
     """Overlays for the docs: real dev photos through both pipelines (mask tinted, splines, endpoints), as
     perception_<stem>_<segmenter>.png."""
@@ -439,7 +488,7 @@ def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.j
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["all", "real", "sim", "shape3d", "tip", "speed"], default="all")
+    ap.add_argument("--part", choices=["all", "real", "sim", "shape3d", "tip", "scan", "speed"], default="all")
     ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
     ap.add_argument("--limit", type=int, default=None, help="only the first N real photos")
     ap.add_argument("--trials", type=int, default=20)
@@ -474,6 +523,8 @@ def main():
     if args.part in ("all", "tip"):
         for g in geo_names:
             bench_tip(geo[g], trials=args.trials)
+    if args.part in ("all", "scan"):
+        bench_scan()
     if args.part in ("all", "speed"):
         bench_speed(learned)
     if args.overlays:

@@ -33,7 +33,7 @@ from typing import Any
 import cv2
 import numpy as np
 from scipy import sparse
-from scipy.interpolate import splprep
+from scipy.interpolate import make_lsq_spline
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 from skimage.morphology import skeletonize
 
@@ -55,9 +55,8 @@ class DloParams:
     colour_weight: float = 0.5  # weight of the Lab colour difference in the pairing cost (with an image)
     gap_factor: float = 5.0  # free ends closer than gap_factor·radius (+6 px) and aligned are bridged
     gap_max_angle_deg: float = 35.0
-    smoothing_px: float = 0.7  # σ of the spline's smoothing, px
-    subpixel: bool = True  # re-centre each spline between the mask's edges (`centre_on_mask`) and refit it …
-    subpixel_smoothing_px: float = 0.3  # … with this σ
+    knot_spacing_px: float = 12.0  # the spline's knots are about this far apart along the cable (its smoothing)
+    subpixel: bool = True  # re-centre each path between the mask's edges (`centre_on_mask`) before its fit
     half_res_min_radius_px: float = 3.0  # skeletonise at half resolution when cables are at least this thick
     max_mask_fraction: float = 0.5  # a mask covering more of the image than this is not a cable mask
     border_margin_px: float = 3.0  # a path running within this of the image border …
@@ -249,82 +248,98 @@ def _best_pairing(cost: np.ndarray, unpaired: float, max_cost: float, deadline: 
 
 
 def _extend_to_mask_edge(p: np.ndarray, d: np.ndarray, m: np.ndarray, max_len: float) -> np.ndarray:
-    """March from p along unit d while inside mask m (up to max_len px); return the last inside point."""
+    """March from p along unit d in 0.5 px steps while inside mask m (up to max_len px); the last inside point."""
     h, w = m.shape
-    last = p
-    for t in np.arange(0.5, max_len + 0.5, 0.5):
-        q = p + d * t
-        xi, yi = int(round(q[0])), int(round(q[1]))
-        if not (0 <= xi < w and 0 <= yi < h) or not m[yi, xi]:
-            break
-        last = q
-    return last
+    q = p + d * np.arange(0.5, max_len + 0.5, 0.5)[:, None]
+    xi, yi = np.rint(q[:, 0]).astype(np.int64), np.rint(q[:, 1]).astype(np.int64)
+    inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    inside[inside] = m[yi[inside], xi[inside]]
+    n_in = int(np.argmin(inside)) if not inside.all() else len(inside)  # steps before the first outside one
+    return q[n_in - 1] if n_in > 0 else p
 
 
-def centre_on_mask(points: np.ndarray, tangents: np.ndarray, m: np.ndarray, radius: float,
-                   step: float = 0.25) -> np.ndarray:
+def centre_on_mask(points: np.ndarray, tangents: np.ndarray, m: np.ndarray, radius: float | np.ndarray,
+                   step: float = 0.25, keep: np.ndarray | None = None) -> np.ndarray:
     """Points moved along their normals to the midpoint of the mask's two edges, to a fraction of a pixel.
 
-    m: H×W mask, bool or float32 in [0, 1].
+    m: H×W mask: bool, float32 in [0, 1] or uint8 0/255. radius: the cable's radius (px), one for all points or one per
+    point (several cables at once). keep: points that keep their place (default: the first and the last).
 
     The edges are where the bilinearly interpolated mask crosses 0.5 on the normal line, within radius + 3 px;
     the skeleton, by contrast, lies on the pixel grid and leans toward the rounder side of a curved band. A
     point keeps its place when it is off the mask, when no edge lies within reach (wider than a cable there: a
-    crossing, cables touching) or when the section is wider than 2·radius + 2 px. The two end points keep theirs.
+    crossing, cables touching) or when the section is wider than 2·radius + 2 px.
     """
-    mf = m if m.dtype == np.float32 else m.astype(np.float32)  # callers with many cables convert once
-    nrm = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
+    if m.dtype == np.bool_:
+        m = m.astype(np.float32)
+    level = 127.5 if m.dtype == np.uint8 else 0.5  # (OpenCV interpolates uint8 to 1/255, ample here)
+    n = len(points)
+    radius = np.broadcast_to(np.asarray(radius, np.float64), (n,))
     reach = radius + 3.0
-    offs = np.arange(-reach, reach + 1e-9, step, dtype=np.float64)
-    q = points[:, None, :] + offs[None, :, None] * nrm[:, None, :]
-    v = cv2.remap(mf, q[..., 0].astype(np.float32), q[..., 1].astype(np.float32), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    c = len(offs) // 2
+    nrm = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
+    half = int(np.ceil(float(reach.max()) / step))
+    offs = step * np.arange(-half, half + 1, dtype=np.float64)  # offs[half] = 0: the point itself
+    # The sample grid per coordinate (one N×M array each: a broadcast over an N×M×2 array is ~10× slower).
+    map_x = (points[:, :1] + offs[None, :] * nrm[:, :1]).astype(np.float32)
+    map_y = (points[:, 1:] + offs[None, :] * nrm[:, 1:]).astype(np.float32)
+    v = cv2.remap(m, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    c = half
+    v = v.astype(np.float32) * np.float32(0.5 / level)  # 0…1, edge at 0.5
     outside = v < 0.5
-    # lo: the last outside sample before the centre; hi: the first outside sample after it.
+    # lo: the last outside sample before the centre; hi: the first outside sample after it (within reach).
     left = outside[:, :c][:, ::-1]
     right = outside[:, c + 1:]
-    has_lo, has_hi = left.any(axis=1), right.any(axis=1)
     lo = c - 1 - left.argmax(axis=1)
     hi = c + 1 + right.argmax(axis=1)
-    rows = np.arange(len(points))
+    has_lo = left.any(axis=1) & (offs[np.maximum(lo, 0)] >= -reach - 1e-9)
+    has_hi = right.any(axis=1) & (offs[np.minimum(hi, len(offs) - 1)] <= reach + 1e-9)
+    rows = np.arange(n)
     lo_c, hi_c = np.clip(lo, 0, len(offs) - 2), np.clip(hi, 1, len(offs) - 1)
     v_lo, v_lo1 = v[rows, lo_c], v[rows, lo_c + 1]
     v_hi, v_hi1 = v[rows, hi_c], v[rows, hi_c - 1]
     a = offs[lo_c] + (0.5 - v_lo) / np.maximum(v_lo1 - v_lo, 1e-6) * step
     b = offs[hi_c - 1] + (v_hi1 - 0.5) / np.maximum(v_hi1 - v_hi, 1e-6) * step
     ok = ~outside[:, c] & has_lo & has_hi & (b - a <= 2 * radius + 2)
-    ok[[0, -1]] = False
+    if keep is None:
+        ok[[0, -1]] = False
+    else:
+        ok &= ~keep
     out = points.copy()
     out[ok] += (0.5 * (a + b))[ok, None] * nrm[ok]
     return out
 
 
-def _fit_spline(points: np.ndarray, spacing: float, smoothing: float) -> tuple[np.ndarray, tuple | None, float]:
-    """Smoothing B-spline through ordered points → (points every `spacing` px, tck, length px).
+def _fit_spline(points: np.ndarray, spacing: float, knot_px: float) -> tuple[np.ndarray, tuple | None, float]:
+    """Least-squares cubic B-spline through ordered points → (points every `spacing` px, tck, length px).
 
-    The input is first resampled evenly (every spacing/2 px), so the spline parameter u (chord length of that
-    resampling) is the arc-length fraction to within the smoothing.
+    Points further apart than `spacing` are first resampled every spacing/2 px, so that the spline parameter u
+    (their chord length) is the arc-length fraction to within the noise; the knots are uniform in u, about every
+    `knot_px` px of the curve. A fixed knot spacing is a fixed amount of smoothing whatever the curve (FITPACK's
+    smoothing spline adds knots until a residual target is met: 2–3× the time, and on a noisy arc a worse fit),
+    and one banded least-squares solve. `tck` is in `splprep`'s form, so `splev` evaluates it.
     """
-    pts = resample_polyline(points, max(1.0, spacing / 2))
+    pts = np.asarray(points, float)
     if len(pts) < 2:
         return pts, None, 0.0
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    if seg.max() > spacing:
+        pts = resample_polyline(pts, spacing / 2)
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     if s[-1] <= 1e-9:
         return pts[:1], None, 0.0
     u = s / s[-1]
     k = min(3, len(pts) - 1)
+    n_inner = int(np.clip(round(s[-1] / knot_px) - 1, 0, len(pts) - k - 1))
+    knots = np.concatenate([np.zeros(k + 1), np.linspace(0.0, 1.0, n_inner + 2)[1:-1], np.ones(k + 1)])
     try:
-        tck, _ = splprep([pts[:, 0], pts[:, 1]], u=u, k=k, s=len(pts) * smoothing**2, quiet=2)
-    except Exception:  # FITPACK on a degenerate curve: keep the polyline
+        spl = make_lsq_spline(u, pts, knots, k=k)
+    except (ValueError, np.linalg.LinAlgError):  # a degenerate curve: keep the polyline
         return resample_polyline(pts, spacing), None, float(s[-1])
-    from scipy.interpolate import splev
-
     n = max(2, int(np.ceil(s[-1] / spacing)) + 1)
-    out = np.stack(splev(np.linspace(0, 1, n), tck), axis=1)
+    out = spl(np.linspace(0.0, 1.0, n))
     length = float(np.linalg.norm(np.diff(out, axis=0), axis=1).sum())
-    return out, tck, length
+    return out, (spl.t, [spl.c[:, 0], spl.c[:, 1]], k), length
 
 
 def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: DloParams | None = None) -> DloResult:
@@ -357,7 +372,8 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
 
 def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: float) -> DloResult:
     h, w = m.shape
-    dt = cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 5)
+    m255 = m.astype(np.uint8) * np.uint8(255)  # for the distance transform, the centring and the result
+    dt = cv2.distanceTransform(m255, cv2.DIST_L2, 5)
     radius_est = 2.0 * float(dt[m].mean())
     half = radius_est >= p.half_res_min_radius_px and min(h, w) >= 64
     if half:
@@ -481,6 +497,10 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         lab = cv2.cvtColor(np.ascontiguousarray(rgb[xy[:, 1], xy[:, 0]][:, None]), cv2.COLOR_RGB2LAB)
         return np.median(lab[:, 0].astype(np.float32), axis=0)
 
+    merged_r: dict[int, float] = {}  # merged cluster → its largest junction radius
+    for c in range(n_j):
+        root = uf.find(c)
+        merged_r[root] = max(merged_r.get(root, 0.0), float(cluster_r[c]))
     partner: dict[tuple[int, int], tuple[int, int]] = {}
     crossings = 0
     for cl, ends in ends_at.items():
@@ -488,7 +508,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
             raise _Timeout
         if len(ends) < 2:
             continue
-        r = max(1.0, float(cluster_r[[c for c in range(n_j) if uf.find(c) == cl]].max())) if n_j else 1.0
+        r = max(1.0, merged_r.get(cl, 1.0))
         dirs, tips, cols = [], [], []
         for s_i, side in ends:
             pts = seg_pts[s_i]
@@ -553,54 +573,54 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
 
     polylines = _bridge_gaps(polylines, dt, p, deadline)
 
-    instances = []
-    m_f32 = None
+    # Each path: its ends trimmed and re-grown to the mask's edge.
+    paths_r: list[tuple[np.ndarray, float]] = []
     for pts in polylines:
         if time.perf_counter() > deadline:
             raise _Timeout
-        if np.linalg.norm(np.diff(pts, axis=0), axis=1).sum() < 0.5 * p.min_length_px:
+        s_arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        length = float(s_arc[-1])
+        if length < 0.5 * p.min_length_px:
             continue  # far too short even after re-growing its ends: not worth a spline
-        pts = resample_polyline(pts, 1.0)
-        xy = np.clip(np.round(pts).astype(int), 0, [w - 1, h - 1])
+        # The radius: the distance transform along the path every 1 px (at the raw points, half-resolution
+        # skeleton pixels map onto pixel corners, and rounding them would favour one side).
+        xy = np.clip(np.round(resample_polyline(pts, 1.0)).astype(int), 0, [w - 1, h - 1])
         r = float(np.median(dt[xy[:, 1], xy[:, 0]]))
         # The skeleton's last ~radius bends toward a corner of a square-cut end: cut it off, then re-grow the
-        # end straight along the direction of the part before it, up to where the mask ends.
-        trim = int(min(r, 0.15 * len(pts)))
-        if trim > 0 and len(pts) > 2 * trim + 4:
-            pts = pts[trim:len(pts) - trim]
+        # end straight along the direction of the part before it, up to where the mask ends (a straight
+        # segment to the new end point; the centring and the fit resample it).
+        trim = min(r, 0.15 * length)
+        if trim >= 1.0 and length > 2 * trim + 4:
+            cut = np.array([trim, length - trim])
+            ends = np.stack([np.interp(cut, s_arc, pts[:, 0]), np.interp(cut, s_arc, pts[:, 1])], axis=1)
+            pts = np.concatenate([ends[:1], pts[(s_arc > trim) & (s_arc < length - trim)], ends[1:]])
         for at_start in (True, False):
             d = _end_direction(pts, at_start, skip=0.0, window=max(8.0, 4 * r))
             end = pts[0] if at_start else pts[-1]
             tip = _extend_to_mask_edge(end, d, m, max_len=4 * r + 3)
             if np.linalg.norm(tip - end) > 0.25:
-                ext = np.stack([end + d * t for t in np.arange(0.0, np.linalg.norm(tip - end), 1.0)[1:]] + [tip])
-                pts = np.concatenate([ext[::-1], pts]) if at_start else np.concatenate([pts, ext])
-        smoothing = p.smoothing_px
-        if p.subpixel and len(pts) >= 8:
-            # Re-centre the path between the mask's edges (every 3 px), then fit the spline lightly smoothed.
-            q = resample_polyline(pts, 3.0)
-            k = np.arange(len(q))
-            t = q[np.minimum(k + 2, len(q) - 1)] - q[np.maximum(k - 2, 0)]
-            t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
-            if m_f32 is None:
-                m_f32 = m.astype(np.float32)
-            pts = centre_on_mask(q, t, m_f32, max(r, 1.0))
-            smoothing = p.subpixel_smoothing_px
-        out, tck, length = _fit_spline(pts, p.spacing_px, smoothing)
+                pts = np.concatenate([tip[None], pts]) if at_start else np.concatenate([pts, tip[None]])
+        paths_r.append((pts, r))
+    if p.subpixel:
+        paths_r = _centre_paths(paths_r, m255)
+    # A spline each; what is too short or runs along the frame is dropped.
+    instances = []
+    for pts, r in paths_r:
+        out, tck, length = _fit_spline(pts, p.spacing_px, p.knot_spacing_px)
         if length < p.min_length_px or len(out) < 2:
             continue
         if _border_share(out, w, h, p.border_margin_px) > p.max_border_share:
             continue  # runs along the frame: an edge or vignetting, not a cable
-        inst = CableInstance(points=out, radius_px=r, tck=tck, length_px=length)
-        if (use_rgb and p.min_contrast_support > 0
-                and contrast_support(inst, rgb, p.min_contrast) < p.min_contrast_support):
-            continue  # differs from the surface on at most one side: an edge, a seam or a shadow, not a cable
-        instances.append(inst)
+        instances.append(CableInstance(points=out, radius_px=r, tck=tck, length_px=length))
+    if use_rgb and p.min_contrast_support > 0 and instances:
+        # Differs from the surface on at most one side: an edge, a seam or a shadow, not a cable.
+        support = contrast_support(instances, rgb, p.min_contrast)
+        instances = [inst for inst, sup in zip(instances, support) if sup >= p.min_contrast_support]
     instances.sort(key=lambda c: -c.length_px)
     if not instances:
         return DloResult.failure("no cable in the image (no centreline longer than "
-                                 f"{p.min_length_px:.0f} px)", mask=(m * 255).astype(np.uint8))
-    return DloResult(ok=True, instances=instances, mask=(m * 255).astype(np.uint8), crossings=crossings)
+                                 f"{p.min_length_px:.0f} px)", mask=m255)
+    return DloResult(ok=True, instances=instances, mask=m255, crossings=crossings)
 
 
 def _border_share(points: np.ndarray, w: int, h: int, margin: float) -> float:
@@ -609,23 +629,65 @@ def _border_share(points: np.ndarray, w: int, h: int, margin: float) -> float:
     return float(((x < margin) | (x > w - 1 - margin) | (y < margin) | (y > h - 1 - margin)).mean())
 
 
-def contrast_support(inst: CableInstance, rgb: np.ndarray, min_contrast: float, gap_px: float = 2.5) -> float:
-    """Share of a cable's length whose centre colour differs from the surface on *both* sides.
+def _centre_paths(paths_r: list[tuple[np.ndarray, float]], m: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """Every path (points every 1 px, radius) re-centred between the mask's edges every 3 px (`centre_on_mask`),
+    all paths in one call; paths shorter than 8 px are left as they are."""
+    todo = [i for i, (pts, _) in enumerate(paths_r) if len(pts) >= 8]
+    if not todo:
+        return paths_r
+    qs, ts, rs = [], [], []
+    for i in todo:
+        q = resample_polyline(paths_r[i][0], 3.0)
+        k = np.arange(len(q))
+        t = q[np.minimum(k + 2, len(q) - 1)] - q[np.maximum(k - 2, 0)]
+        qs.append(q)
+        ts.append(t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9))
+        rs.append(np.full(len(q), max(paths_r[i][1], 1.0)))
+    sizes = [len(q) for q in qs]
+    bounds = np.cumsum(sizes)
+    keep = np.zeros(int(bounds[-1]), bool)
+    keep[bounds - 1] = True  # each path's two ends keep their place
+    keep[bounds - np.asarray(sizes)] = True
+    centred = np.split(centre_on_mask(np.concatenate(qs), np.concatenate(ts), m, np.concatenate(rs), keep=keep),
+                       bounds[:-1])
+    out = list(paths_r)
+    for i, q in zip(todo, centred):
+        # An end point keeps its place along the cable (where the mask ends) but not its sideways offset, which
+        # is the skeleton's: it moves onto the line of the centred points next to it (else the spline's last
+        # knot interval bends toward it).
+        for e, nb in ((0, slice(1, 5)), (-1, slice(-5, -1))):
+            inner = q[nb]
+            if len(inner) >= 2:
+                t = inner[-1] - inner[0]
+                t /= max(float(np.linalg.norm(t)), 1e-9)
+                base = inner[0] if e == 0 else inner[-1]
+                q[e] = base + float((q[e] - base) @ t) * t
+        out[i] = (q, paths_r[i][1])
+    return out
 
-    At the instance's points (every `spacing_px` along the spline), the (3×3-averaged) colour on the centreline
-    is compared in Lab (L weighted 0.6, so that shading counts less than hue) with the colours one radius +
-    `gap_px` to the left and to the right; a point supports the cable when the centre colour is farther than
-    `min_contrast` from every mix of the two side colours. A cable lying on a surface differs from it on both
-    sides; a step edge (a table or a sheet of paper ending) or a shadow's border is one side, the other, or a
-    blend of the two across the blurred transition.
+
+def contrast_support(instances: list[CableInstance], rgb: np.ndarray, min_contrast: float,
+                     gap_px: float = 2.5) -> np.ndarray:
+    """Per cable, the share of its length whose centre colour differs from the surface on *both* sides.
+
+    At the instances' points (every `spacing_px` along the spline), the (3×3-averaged) colour on the
+    centreline is compared in Lab (L weighted 0.6, so that shading counts less than hue) with the colours one
+    radius + `gap_px` to the left and to the right; a point supports the cable when the centre colour is farther
+    than `min_contrast` from every mix of the two side colours. A cable lying on a surface differs from it on
+    both sides; a step edge (a table or a sheet of paper ending) or a shadow's border is one side, the other, or
+    a blend of the two across the blurred transition. All cables are sampled at once.
     """
     h, w = rgb.shape[:2]
-    c = inst.points  # every `spacing_px` along the spline
-    n = len(c)
-    t = np.gradient(c, axis=0) if n >= 2 else np.array([[1.0, 0.0]])
+    c = np.concatenate([inst.points for inst in instances])
+    sizes = np.array([len(inst.points) for inst in instances])
+    start = np.repeat(np.cumsum(sizes) - sizes, sizes)
+    idx = np.arange(len(c))
+    # Tangents by central differences within each cable (one-sided at its ends).
+    t = c[np.minimum(idx + 1, start + np.repeat(sizes, sizes) - 1)] - c[np.maximum(idx - 1, start)]
     t = t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
     nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
-    off = inst.radius_px + gap_px
+    off = np.repeat([inst.radius_px + gap_px for inst in instances], sizes)[:, None]
+    n = len(c)
     pts = np.concatenate([c, c + nrm * off, c - nrm * off])
     xy = np.clip(np.round(pts).astype(int), 1, [w - 2, h - 2])
     # 3×3 mean at the sample points only (the image is not filtered as a whole).
@@ -639,9 +701,9 @@ def contrast_support(inst: CableInstance, rgb: np.ndarray, min_contrast: float, 
     # Distance of the centre colour from the segment left–right in Lab: from both sides when they are alike,
     # and ≈ 0 across a blurred step edge, whose middle is a mix of the two sides.
     lr = right - left
-    t = np.clip(((centre - left) * lr).sum(axis=1) / np.maximum((lr * lr).sum(axis=1), 1e-6), 0.0, 1.0)
-    d = np.linalg.norm(centre - (left + t[:, None] * lr), axis=1)
-    return float((d > min_contrast).mean())
+    u = np.clip(((centre - left) * lr).sum(axis=1) / np.maximum((lr * lr).sum(axis=1), 1e-6), 0.0, 1.0)
+    d = np.linalg.norm(centre - (left + u[:, None] * lr), axis=1)
+    return np.add.reduceat((d > min_contrast).astype(np.float64), np.cumsum(sizes) - sizes) / sizes
 
 
 def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, p: DloParams, deadline: float) -> list[np.ndarray]:

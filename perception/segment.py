@@ -169,7 +169,9 @@ class LearnedSegmenter:
             model, self.meta = load_segmenter()
         else:
             self.meta = {}
-        self.model = model.eval()
+        from models.unet import for_inference
+
+        self.model = for_inference(model.eval())  # BatchNorm folded, channels-last: the same logits, faster
         self.work_side = int(work_side)
         self.threshold = float(threshold)
         self.min_area_px = int(min_area_px)
@@ -190,7 +192,9 @@ class LearnedSegmenter:
             scale = self.work_side * factor / max(h, w)
             sw, sh = max(16, int(round(w * scale))), max(16, int(round(h * scale)))
             small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA)
+            # H×W×3 viewed as N×C×H×W is channels-last already (the layout of the weights); this keeps it so.
             x = torch.from_numpy(np.ascontiguousarray(small)).permute(2, 0, 1)[None].float().div_(255.0)
+            x = x.contiguous(memory_format=torch.channels_last)
             with torch.inference_mode():
                 logits = self.model(x)[0, 0].numpy()
             prob_small = (1.0 / (1.0 + np.exp(-logits))).astype(np.float32)

@@ -100,3 +100,25 @@ def test_augment_frame_and_iou():
     half = mask.copy()
     half[55:60] = 0
     assert evaluate_iou(Const(half), [rgb], [mask]) == pytest.approx(0.5)
+
+
+def test_the_inference_copy_gives_the_trained_models_logits():
+    from models.unet import for_inference
+
+    torch.manual_seed(0)
+    model = CableUNet((4, 8, 12))
+    # Non-trivial BatchNorm statistics, as after training (a fresh BN is the identity and would hide a bad fold).
+    for bn in (m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)):
+        bn.running_mean.uniform_(-0.5, 0.5)
+        bn.running_var.uniform_(0.5, 2.0)
+        bn.weight.data.uniform_(0.5, 1.5)
+        bn.bias.data.uniform_(-0.2, 0.2)
+    model.eval()
+    fast = for_inference(model)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in fast.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules())  # the original is left alone
+    x = torch.rand(2, 3, 37, 50)
+    with torch.inference_mode():
+        ref = model(x)
+        out = fast(x.contiguous(memory_format=torch.channels_last))
+    assert torch.allclose(ref, out, atol=1e-4)

@@ -226,3 +226,27 @@ def test_centre_on_mask_moves_points_onto_a_straight_bands_axis():
     assert out[0, 1] == 49.0 and out[-1, 1] == 49.0  # the ends keep their place
     off = pts + [0, 40]  # off the band: nothing to centre on
     assert np.array_equal(centre_on_mask(off, np.tile([1.0, 0.0], (15, 1)), m > 0, radius=4.0), off)
+
+
+def test_centre_on_mask_centres_several_cables_of_different_widths_in_one_call():
+    from perception.dlo import centre_on_mask
+
+    m = np.zeros((120, 200), np.uint8)
+    cv2.fillPoly(m, [np.round(np.array([[10, 20.3], [190, 20.3], [190, 26.3], [10, 26.3]]) * 16).astype(np.int32)],
+                 255, cv2.LINE_8, 4)  # 6 px wide
+    cv2.fillPoly(m, [np.round(np.array([[10, 70.6], [190, 70.6], [190, 82.6], [10, 82.6]]) * 16).astype(np.int32)],
+                 255, cv2.LINE_8, 4)  # 12 px wide
+    axes = [(lambda r: (r[0] + r[-1]) / 2.0)(np.nonzero(m[lo:hi, 100])[0] + lo) for lo, hi in ((0, 50), (50, 120))]
+    xs = np.linspace(30, 170, 10)
+    pts = np.concatenate([np.stack([xs, np.full(10, 22.0)], 1), np.stack([xs, np.full(10, 78.5)], 1)])
+    radius = np.r_[np.full(10, 3.0), np.full(10, 6.0)]
+    keep = np.zeros(20, bool)
+    keep[[0, 9, 10, 19]] = True
+    out = centre_on_mask(pts, np.tile([1.0, 0.0], (20, 1)), m, radius, keep=keep)
+    inner = ~keep
+    assert np.allclose(out[:10][inner[:10], 1], axes[0], atol=0.05)
+    assert np.allclose(out[10:][inner[10:], 1], axes[1], atol=0.05)
+    assert np.array_equal(out[keep], pts[keep])
+    # With the thin cable's radius for all points, the wide band's far edge is out of reach: left in place.
+    out_thin = centre_on_mask(pts, np.tile([1.0, 0.0], (20, 1)), m, 3.0, keep=keep)
+    assert np.array_equal(out_thin[10:], pts[10:])
