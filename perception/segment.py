@@ -42,7 +42,11 @@ def check_image(rgb: Any) -> str | None:
         if np.issubdtype(rgb.dtype, np.floating) and not np.isfinite(rgb).all():
             return "image contains NaN or infinite values"
         return f"image dtype is {rgb.dtype}, expected uint8"
-    lo, hi = rgb.min(axis=(0, 1)), rgb.max(axis=(0, 1))
+    # A channel's range is at least twice its standard deviation, so a std above 1 already means "not blank";
+    # one pass of cv2.meanStdDev (0.1 ms) instead of numpy's per-channel min/max (≈ 20 ms at 640×480).
+    if float(cv2.meanStdDev(np.ascontiguousarray(rgb))[1].max()) > 1.0:
+        return None
+    lo, hi = rgb.reshape(-1, 3).min(axis=0), rgb.reshape(-1, 3).max(axis=0)
     if int((hi.astype(int) - lo.astype(int)).max()) <= 2:
         return f"image is blank (constant colour {tuple(int(v) for v in lo)})"
     return None
@@ -56,20 +60,15 @@ def _clean(mask: np.ndarray, min_area: int, min_elongation: float) -> np.ndarray
     """
     H, W = mask.shape[:2]
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    keep = np.zeros(n, bool)
-    for i in range(1, n):
-        area = stats[i, cv2.CC_STAT_AREA]
-        if area < min_area:
-            continue
-        x, y, w, h = (stats[i, c] for c in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH,
-                                             cv2.CC_STAT_HEIGHT))
-        cut = x == 0 or y == 0 or x + w == W or y + h == H
-        # A cable's bounding-box diagonal is long relative to its area / diagonal (its width).
-        diag = float(np.hypot(w, h))
-        if diag * diag / area < (min_elongation / 2 if cut else min_elongation):
-            continue
-        keep[i] = True
-    return (keep[labels] * 255).astype(np.uint8)
+    x, y = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    w, h = stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]
+    area = stats[:, cv2.CC_STAT_AREA].astype(np.float64)
+    cut = (x == 0) | (y == 0) | (x + w == W) | (y + h == H)
+    # A cable's bounding-box diagonal is long relative to its area / diagonal (its width).
+    elongation = (w.astype(np.float64) ** 2 + h.astype(np.float64) ** 2) / np.maximum(area, 1.0)
+    keep = (area >= min_area) & (elongation >= np.where(cut, min_elongation / 2, min_elongation))
+    keep[0] = False  # the background
+    return (keep.astype(np.uint8) * np.uint8(255))[labels]
 
 
 def remove_thick(mask: np.ndarray, max_width_px: float) -> np.ndarray:
