@@ -99,9 +99,9 @@ def _fill_small_holes(m: np.ndarray, max_area: int) -> np.ndarray:
     small = np.zeros(n, bool)
     small[1:] = stats[1:, cv2.CC_STAT_AREA] <= max_area
     # A hole touching the border is background, not a hole.
-    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
-    small[border] = False
-    return m | small[labels]
+    for edge in (labels[0], labels[-1], labels[:, 0], labels[:, -1]):
+        small[edge] = False
+    return m | small[labels] if small.any() else m
 
 
 def _skeleton(m: np.ndarray) -> np.ndarray:
@@ -192,25 +192,46 @@ def point_to_polyline(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray,
     return d[rows, k], beyond
 
 
-def _end_direction(pts: np.ndarray, at_start: bool, skip: float, window: float) -> np.ndarray:
-    """Unit vector pointing out of the polyline at one end, from the points `skip`…`skip+window` px inside."""
-    p = pts if at_start else pts[::-1]
-    p = p[: int(np.ceil(skip + window)) + 2]  # points are ≥ 1 px apart: the rest of the line is not needed
-    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    total = s[-1]
-    if total <= 1e-9:
-        return np.array([1.0, 0.0])
-    a = min(skip, total * 0.3)
-    b = min(a + window, total)
-    pa = np.array([np.interp(a, s, p[:, 0]), np.interp(a, s, p[:, 1])])
-    pb = np.array([np.interp(b, s, p[:, 0]), np.interp(b, s, p[:, 1])])
-    d = pa - pb
-    nd = np.linalg.norm(d)
-    if nd < 1e-9:
-        d = p[0] - p[-1]
-        nd = np.linalg.norm(d) + 1e-12
-    return d / nd
+def _end_directions(lines: list[np.ndarray], at_start: list[bool] | np.ndarray, skip: float | np.ndarray,
+                    window: float | np.ndarray) -> np.ndarray:
+    """E×2 unit vectors pointing out of polylines at one end each, from the points `skip`…`skip+window` px inside.
+
+    lines[e] (N_e×2, points ≥ 1 px apart) is read from its start or, where not at_start[e], from its end; skip
+    and window are per end or shared. All ends are computed together (this runs for every segment end at
+    every crossing, every path end and every gap candidate).
+    """
+    E = len(lines)
+    skip = np.broadcast_to(np.asarray(skip, float), (E,))
+    window = np.broadcast_to(np.asarray(window, float), (E,))
+    n = np.array([len(pl) for pl in lines])
+    k = np.minimum(np.ceil(skip + window).astype(int) + 2, n)  # points are ≥ 1 px apart: the rest is not needed
+    K = max(2, int(k.max()))
+    offsets = np.cumsum(n) - n
+    j = np.minimum(np.arange(K)[None, :], k[:, None] - 1)  # past an end's k points: its last one again
+    idx = offsets[:, None] + np.where(np.asarray(at_start, bool)[:, None], j, n[:, None] - 1 - j)
+    p = np.concatenate(lines)[idx]  # E×K×2, each read outward-in
+    dd = np.diff(p, axis=1)
+    seg = np.hypot(dd[..., 0], dd[..., 1])
+    s = np.cumsum(seg, axis=1)  # s[:, i]: arc length at p[:, i + 1]
+    total = s[:, -1]
+    a = np.minimum(skip, total * 0.3)
+    b = np.minimum(a + window, total)
+
+    def at(arc: np.ndarray) -> np.ndarray:  # the point at arc length `arc` along each end's points
+        i = np.minimum((s < arc[:, None]).sum(axis=1), K - 2)
+        rows = np.arange(E)
+        frac = (arc - (s[rows, i] - seg[rows, i])) / np.maximum(seg[rows, i], 1e-12)
+        return p[rows, i] + np.clip(frac, 0.0, 1.0)[:, None] * dd[rows, i]
+
+    d = at(a) - at(b)
+    nd = np.hypot(d[:, 0], d[:, 1])
+    flat = nd < 1e-9
+    if flat.any():  # a and b coincide: the chord of the points read
+        d[flat] = p[flat, 0] - p[flat, -1]
+        nd[flat] = np.hypot(d[flat, 0], d[flat, 1]) + 1e-12
+    d = d / nd[:, None]
+    d[total <= 1e-9] = (1.0, 0.0)
+    return d
 
 
 def _best_pairing(cost: np.ndarray, unpaired: float, max_cost: float, deadline: float) -> list[tuple[int, int]]:
@@ -428,32 +449,42 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     hop[order[1:]] = np.arange(1, len(order))  # BFS order is level-monotone: its rank orders each path
     by_seg = np.lexsort((hop, seg_lab))
     bounds = np.searchsorted(seg_lab[by_seg], np.arange(n_seg + 1))
-    segments: list[np.ndarray] = []  # ordered full-graph pixel ids
-    for s_i in range(n_seg):
-        local = by_seg[bounds[s_i]:bounds[s_i + 1]]
-        if not open_seg[s_i] and len(local) > 1:
-            if time.perf_counter() > deadline:
-                raise _Timeout
-            local = _walk_cycle(sub, local)
-        segments.append(sub_ids[local])
+    if n_seg == 0:
+        return DloResult.failure("no cable in the image (the mask's centreline is all junctions)")
+    ordered = sub_ids[by_seg]
+    segments: list[np.ndarray] = np.split(ordered, bounds[1:-1])  # ordered full-graph pixel ids
+    for s_i in np.nonzero(~open_seg & (np.diff(bounds) > 1))[0]:  # closed loops: walk them
+        if time.perf_counter() > deadline:
+            raise _Timeout
+        segments[s_i] = sub_ids[_walk_cycle(sub, by_seg[bounds[s_i]:bounds[s_i + 1]])]
 
-    def touching_clusters(pix: int) -> set[int]:
-        nb = adj.indices[adj.indptr[pix]:adj.indptr[pix + 1]]
-        return {int(pix_cluster[v]) for v in nb if pix_cluster[v] >= 0}
+    # Segment lengths (px), from the steps between successive pixels, all segments at once.
+    flat = np.concatenate(segments)
+    step = np.hypot(*np.diff(coords[flat], axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(step)])
+    seg_len = (cum[bounds[1:] - 1] - cum[bounds[:-1]]).tolist()
+    seg_pts = [coords[pix] for pix in segments]
+    # Segment ends → the junction clusters they touch: min cluster id, or -1 for a free end (a single pixel
+    # between junctions attaches to up to two: the smallest and the largest id).
+    first = np.array([pix[0] for pix in segments])
+    last = np.array([pix[-1] for pix in segments])
+    big = np.iinfo(np.int64).max
 
-    # Segment ends → cluster (or -1 for a free end).
-    seg_pts, seg_len, seg_end_cl = [], [], []
-    for pix in segments:
-        pts = coords[pix]
-        seg_pts.append(pts)
-        seg_len.append(float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0)
-        a = touching_clusters(int(pix[0]))
-        b = touching_clusters(int(pix[-1]))
-        if len(pix) == 1:  # a single pixel between junctions: attach to (up to) two of them
-            cl = sorted(a)
-            seg_end_cl.append([cl[0] if cl else -1, cl[-1] if len(cl) > 1 else -1])
-        else:
-            seg_end_cl.append([min(a) if a else -1, min(b) if b else -1])
+    def touching(pix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if adj.nnz == 0:  # isolated pixels: nothing to touch
+            return np.full(len(pix), -1), np.full(len(pix), -1)
+        k = np.arange(8)
+        deg_p = adj.indptr[pix + 1] - adj.indptr[pix]
+        nb = adj.indices[np.minimum(adj.indptr[pix][:, None] + k[None], len(adj.indices) - 1)]
+        cl = np.where(k[None] < deg_p[:, None], pix_cluster[nb], -1)
+        lo = np.where(cl >= 0, cl, big).min(axis=1)
+        return np.where(lo == big, -1, lo), cl.max(axis=1)
+
+    lo_a, hi_a = touching(first)
+    lo_b, _ = touching(last)
+    single = np.array([len(pix) == 1 for pix in segments])
+    end_b = np.where(single, np.where(hi_a != lo_a, hi_a, -1), lo_b)
+    seg_end_cl = np.stack([lo_a, end_b], axis=1).tolist()
 
     uf = _UnionFind(max(1, n_j))
     cluster_r = np.zeros(max(1, n_j))
@@ -503,19 +534,22 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         merged_r[root] = max(merged_r.get(root, 0.0), float(cluster_r[c]))
     partner: dict[tuple[int, int], tuple[int, int]] = {}
     crossings = 0
+    crossing_ends = [(cl, s_i, side) for cl, ends in ends_at.items() if len(ends) >= 2 for s_i, side in ends]
+    if crossing_ends:
+        r_end = np.array([max(1.0, merged_r.get(cl, 1.0)) for cl, _, _ in crossing_ends])
+        all_dirs = _end_directions([seg_pts[s_i] for _, s_i, _ in crossing_ends],
+                                   [side == 0 for _, _, side in crossing_ends], skip=r_end,
+                                   window=np.maximum(8.0, 3.0 * r_end))
+        dir_of = {(s_i, side): d for (_, s_i, side), d in zip(crossing_ends, all_dirs)}
     for cl, ends in ends_at.items():
         if time.perf_counter() > deadline:
             raise _Timeout
         if len(ends) < 2:
             continue
         r = max(1.0, merged_r.get(cl, 1.0))
-        dirs, tips, cols = [], [], []
-        for s_i, side in ends:
-            pts = seg_pts[s_i]
-            d = _end_direction(pts, side == 0, skip=1.0 * r, window=max(8.0, 3.0 * r))
-            dirs.append(d)
-            tips.append(pts[0] if side == 0 else pts[-1])
-            cols.append(end_colour(s_i, side, max(8.0, 4 * r)))
+        dirs = [dir_of[e] for e in ends]
+        tips = [seg_pts[s_i][0] if side == 0 else seg_pts[s_i][-1] for s_i, side in ends]
+        cols = [end_colour(s_i, side, max(8.0, 4 * r)) for s_i, side in ends]
         k = len(ends)
         cost = np.full((k, k), np.inf)
         for i, j in itertools.combinations(range(k), 2):
@@ -594,13 +628,18 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
             cut = np.array([trim, length - trim])
             ends = np.stack([np.interp(cut, s_arc, pts[:, 0]), np.interp(cut, s_arc, pts[:, 1])], axis=1)
             pts = np.concatenate([ends[:1], pts[(s_arc > trim) & (s_arc < length - trim)], ends[1:]])
-        for at_start in (True, False):
-            d = _end_direction(pts, at_start, skip=0.0, window=max(8.0, 4 * r))
-            end = pts[0] if at_start else pts[-1]
-            tip = _extend_to_mask_edge(end, d, m, max_len=4 * r + 3)
-            if np.linalg.norm(tip - end) > 0.25:
-                pts = np.concatenate([tip[None], pts]) if at_start else np.concatenate([pts, tip[None]])
         paths_r.append((pts, r))
+    if paths_r:
+        radii = np.array([r for _, r in paths_r])
+        dirs = _end_directions([pts for pts, _ in paths_r for _ in (0, 1)], [True, False] * len(paths_r), skip=0.0,
+                               window=np.repeat(np.maximum(8.0, 4 * radii), 2))
+        for i, (pts, r) in enumerate(paths_r):
+            for at_start, d in ((True, dirs[2 * i]), (False, dirs[2 * i + 1])):
+                end = pts[0] if at_start else pts[-1]
+                tip = _extend_to_mask_edge(end, d, m, max_len=4 * r + 3)
+                if np.linalg.norm(tip - end) > 0.25:
+                    pts = np.concatenate([tip[None], pts]) if at_start else np.concatenate([pts, tip[None]])
+            paths_r[i] = (pts, r)
     if p.subpixel:
         paths_r = _centre_paths(paths_r, m255)
     # A spline each; what is too short or runs along the frame is dropped.
@@ -714,14 +753,18 @@ def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, p: DloParams, dead
     h, w = dt.shape
     lines: list[np.ndarray | None] = list(polylines)
 
-    def ends_of(li: int) -> list[tuple]:
-        pl = lines[li]
-        xy = np.clip(np.round(pl).astype(int), 0, [w - 1, h - 1])
-        r = float(np.median(dt[xy[:, 1], xy[:, 0]]))
-        return [(li, at_start, pl[0] if at_start else pl[-1],
-                 _end_direction(pl, at_start, skip=r, window=max(8.0, 4 * r)), r) for at_start in (True, False)]
+    def ends_of(lis: list[int]) -> dict[int, list[tuple]]:
+        rs = []
+        for li in lis:
+            xy = np.clip(np.round(lines[li]).astype(int), 0, [w - 1, h - 1])
+            rs.append(float(np.median(dt[xy[:, 1], xy[:, 0]])))
+        r2 = np.repeat(rs, 2)
+        dirs = _end_directions([lines[li] for li in lis for _ in (0, 1)], [True, False] * len(lis), skip=r2,
+                               window=np.maximum(8.0, 4 * r2))
+        return {li: [(li, at_start, lines[li][0] if at_start else lines[li][-1], dirs[2 * k + (not at_start)], rs[k])
+                     for at_start in (True, False)] for k, li in enumerate(lis)}
 
-    ends = {li: ends_of(li) for li in range(len(lines))}
+    ends = ends_of(list(range(len(lines))))
     for _ in range(len(lines)):
         if time.perf_counter() > deadline:
             raise _Timeout
@@ -761,7 +804,7 @@ def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, p: DloParams, dead
         lines[la] = np.concatenate([first, second], axis=0)
         lines[lb] = None
         del ends[lb]
-        ends[la] = ends_of(la)
+        ends[la] = ends_of([la])[la]
     return [pl for pl in lines if pl is not None]
 
 

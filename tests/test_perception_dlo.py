@@ -145,6 +145,24 @@ def test_noisy_masks_never_crash_and_stay_fast():
         assert res.ok or res.reason
 
 
+def test_random_masks_of_specks_lines_and_discs_never_crash():
+    # Degenerate graphs: isolated pixels (no edges), skeletons that are all junctions, tiny loops, frames.
+    rng = np.random.default_rng(0)
+    for i in range(300):
+        m = np.zeros((int(rng.integers(64, 264)), int(rng.integers(64, 264))), np.uint8)
+        for _ in range(int(rng.integers(1, 6))):
+            kind = rng.integers(0, 3)
+            a, b = (tuple(int(v) for v in rng.integers(0, 200, 2)) for _ in range(2))
+            if kind == 0:
+                cv2.circle(m, a, int(rng.integers(1, 12)), 255, -1)
+            elif kind == 1:
+                cv2.line(m, a, b, 255, int(rng.integers(1, 9)))
+            else:
+                m[rng.random(m.shape) > 0.97] = 255
+        res = extract_instances(m)
+        assert res.ok or res.reason, i
+
+
 def test_time_budget_turns_into_a_failure():
     m = _draw([_curve("s"), _curve("diag1"), _curve("diag2"), _curve("arc")])
     res = extract_instances(m, params=DloParams(time_budget_ms=0.0))
