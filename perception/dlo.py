@@ -25,7 +25,6 @@ Never raises on a mask: bad input, an empty or a flooded mask, or an overrun of 
 
 from __future__ import annotations
 
-import itertools
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -234,6 +233,25 @@ def _end_directions(lines: list[np.ndarray], at_start: list[bool] | np.ndarray, 
     return d
 
 
+def _end_colours(rgb: np.ndarray, lines: list[np.ndarray], at_start: list[bool], length: np.ndarray) -> np.ndarray:
+    """E×3 median Lab colours of the first `length` points (px ≥ 1 apart) of polylines at one end each.
+
+    Only the sampled pixels are converted to Lab (the whole image would cost more than the rest of the stage).
+    """
+    h, w = rgb.shape[:2]
+    n = np.array([len(pl) for pl in lines])
+    k = np.minimum(np.maximum(2, length.astype(int)), n)
+    K = int(k.max())
+    offsets = np.cumsum(n) - n
+    j = np.arange(K)[None, :]
+    jj = np.minimum(j, k[:, None] - 1)
+    idx = offsets[:, None] + np.where(np.asarray(at_start, bool)[:, None], jj, n[:, None] - 1 - jj)
+    xy = np.clip(np.round(np.concatenate(lines)[idx]).astype(int), 0, [w - 1, h - 1])  # E×K×2
+    lab = cv2.cvtColor(np.ascontiguousarray(rgb[xy[..., 1], xy[..., 0]]), cv2.COLOR_RGB2LAB).astype(np.float32)
+    lab[j.repeat(len(lines), axis=0) >= k[:, None]] = np.nan  # past an end's own points
+    return np.nanmedian(lab, axis=1)
+
+
 def _best_pairing(cost: np.ndarray, unpaired: float, max_cost: float, deadline: float) -> list[tuple[int, int]]:
     """Pairs of ends minimising Σ pair cost + `unpaired`·(#free ends); exhaustive for ≤ 8 ends, else greedy."""
     n = cost.shape[0]
@@ -377,7 +395,7 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
         return DloResult.failure(reason)
     m = _as_bool(mask)
     h, w = m.shape
-    frac = float(m.mean())
+    frac = np.count_nonzero(m) / m.size
     if frac == 0.0:
         return DloResult.failure("no cable in the image (the mask is empty)")
     if frac > p.max_mask_fraction:
@@ -395,10 +413,10 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     h, w = m.shape
     m255 = m.astype(np.uint8) * np.uint8(255)  # for the distance transform, the centring and the result
     dt = cv2.distanceTransform(m255, cv2.DIST_L2, 5)
-    radius_est = 2.0 * float(dt[m].mean())
+    radius_est = 2.0 * float(dt.sum()) / max(1, np.count_nonzero(m))
     half = radius_est >= p.half_res_min_radius_px and min(h, w) >= 64
     if half:
-        work = cv2.resize(m.astype(np.uint8) * 255, (w // 2, h // 2), interpolation=cv2.INTER_AREA) > 100
+        work = cv2.resize(m255, (w // 2, h // 2), interpolation=cv2.INTER_AREA) > 100
     else:
         work = m
     work = _fill_small_holes(work, max_area=12 if not half else 4)
@@ -518,16 +536,6 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
 
     use_rgb = rgb is not None and isinstance(rgb, np.ndarray) and rgb.shape[:2] == (h, w) and rgb.dtype == np.uint8
 
-    def end_colour(s_i: int, side: int, length: float) -> np.ndarray | None:
-        if not use_rgb:
-            return None
-        pts = seg_pts[s_i] if side == 0 else seg_pts[s_i][::-1]
-        take = pts[: max(2, int(length))]
-        xy = np.clip(np.round(take).astype(int), 0, [w - 1, h - 1])
-        # Only the sampled pixels are converted to Lab (the whole image would cost more than the rest).
-        lab = cv2.cvtColor(np.ascontiguousarray(rgb[xy[:, 1], xy[:, 0]][:, None]), cv2.COLOR_RGB2LAB)
-        return np.median(lab[:, 0].astype(np.float32), axis=0)
-
     merged_r: dict[int, float] = {}  # merged cluster → its largest junction radius
     for c in range(n_j):
         root = uf.find(c)
@@ -541,31 +549,34 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
                                    [side == 0 for _, _, side in crossing_ends], skip=r_end,
                                    window=np.maximum(8.0, 3.0 * r_end))
         dir_of = {(s_i, side): d for (_, s_i, side), d in zip(crossing_ends, all_dirs)}
+        if use_rgb:
+            all_cols = _end_colours(rgb, [seg_pts[s_i] for _, s_i, _ in crossing_ends],
+                                    [side == 0 for _, _, side in crossing_ends], np.maximum(8.0, 4 * r_end))
+            col_of = {(s_i, side): c for (_, s_i, side), c in zip(crossing_ends, all_cols)}
     for cl, ends in ends_at.items():
         if time.perf_counter() > deadline:
             raise _Timeout
         if len(ends) < 2:
             continue
-        r = max(1.0, merged_r.get(cl, 1.0))
-        dirs = [dir_of[e] for e in ends]
-        tips = [seg_pts[s_i][0] if side == 0 else seg_pts[s_i][-1] for s_i, side in ends]
-        cols = [end_colour(s_i, side, max(8.0, 4 * r)) for s_i, side in ends]
-        k = len(ends)
-        cost = np.full((k, k), np.inf)
-        for i, j in itertools.combinations(range(k), 2):
-            if ends[i][0] == ends[j][0] and len(seg_pts[ends[i][0]]) < 3:
-                continue
-            bend = (1.0 + float(dirs[i] @ dirs[j])) / 2.0
-            chord = tips[j] - tips[i]
-            cn = np.linalg.norm(chord)
-            align = 0.0
-            if cn > 1.0:
-                u = chord / cn
-                align = ((1 - float(dirs[i] @ u)) + (1 + float(dirs[j] @ u))) / 4.0
-            c = bend + 0.5 * align
-            if cols[i] is not None and cols[j] is not None:
-                c += p.colour_weight * min(1.0, float(np.linalg.norm(cols[i] - cols[j])) / 60.0)
-            cost[i, j] = cost[j, i] = c
+        # Pairing cost of every two ends (i, j), as matrices: bending + ½ misalignment with the chord between
+        # the ends (+ the colour difference).
+        dirs = np.array([dir_of[e] for e in ends])
+        tips = np.array([seg_pts[s_i][0] if side == 0 else seg_pts[s_i][-1] for s_i, side in ends])
+        bend = (1.0 + dirs @ dirs.T) / 2.0
+        chord = tips[None, :, :] - tips[:, None, :]  # [i, j] = tip j − tip i
+        cn = np.hypot(chord[..., 0], chord[..., 1])
+        u = chord / np.maximum(cn, 1e-12)[..., None]
+        align = np.where(cn > 1.0, ((1 - (dirs[:, None, :] * u).sum(-1)) + (1 + (dirs[None, :, :] * u).sum(-1))) / 4.0,
+                         0.0)
+        cost = bend + 0.5 * align
+        if use_rgb:
+            cols = np.array([col_of[e] for e in ends])
+            cdist = np.linalg.norm(cols[:, None, :] - cols[None, :, :], axis=2)
+            cost += p.colour_weight * np.minimum(1.0, cdist / 60.0)
+        seg_of = np.array([s_i for s_i, _ in ends])
+        short = np.array([len(seg_pts[s_i]) < 3 for s_i in seg_of])
+        cost[(seg_of[:, None] == seg_of[None, :]) & short[:, None]] = np.inf  # a segment's two ends, too short
+        np.fill_diagonal(cost, np.inf)
         pairs = _best_pairing(cost, p.unpaired_cost, p.max_pair_cost, deadline)
         if len(pairs) >= 2:
             crossings += 1
