@@ -16,8 +16,13 @@ The method is our own mix of the skeleton-graph family summarised in notes/dlo_m
 5. segments chained through the pairs → one path per cable (loops allowed); free path ends that face each other
    across a small gap (occlusion, a segmentation drop-out) are bridged; each end is extended along its
    tangent to where the mask ends (the skeleton stops about one radius short of the real tip);
-6. a smoothing B-spline (`scipy.interpolate.splprep`, k = 3, s = n·σ², σ = 0.7 px) per path, parameterised by
-   arc-length fraction; points resampled every `spacing_px` along it.
+6. each path re-centred between the mask's two edges every 3 px (`centre_on_mask`, sub-pixel), then a cubic
+   least-squares B-spline (knots every `knot_spacing_px` ≈ 12 px) per path, parameterised by arc-length
+   fraction; points resampled every `spacing_px` along it; paths that are not cables are dropped (too short,
+   along the frame, no contrast with the surface on both sides).
+
+Per-path work is batched where it is many small array operations (end directions, centring, contrast, crossing
+costs): at 10 cables an image, the overhead of a numpy call per cable is what costs.
 
 Never raises on a mask: bad input, an empty or a flooded mask, or an overrun of the time budget gives a
 `DloResult` with ok=False and a reason.

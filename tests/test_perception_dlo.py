@@ -226,7 +226,8 @@ def test_centreline_is_centred_between_the_mask_edges_to_a_fraction_of_a_pixel()
         assert res.ok and len(res.instances) == 1
         pts = res.instances[0].points[3:-3]  # the ends are re-grown along the tangent, not centred
         errs[sub] = float(np.mean(_dist_to_curve(pts, arc)))
-    assert errs[True] < 0.25 and errs[True] < 0.7 * errs[False]  # measured: 0.18 vs 0.32 px
+    assert errs[True] < 0.15 and errs[True] < 0.5 * errs[False]  # measured: 0.07 vs 0.32 px (0.18 with FITPACK's
+    # smoothing spline, which the least-squares fit with knots every 12 px replaced)
 
 
 def test_centre_on_mask_moves_points_onto_a_straight_bands_axis():
