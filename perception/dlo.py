@@ -112,8 +112,9 @@ def _skeleton(m: np.ndarray) -> np.ndarray:
     return skeletonize(m)
 
 
-def _graph(skel: np.ndarray) -> tuple[np.ndarray, np.ndarray, sparse.csr_matrix]:
-    """Skeleton → (ys, xs, symmetric adjacency) with diagonal links dropped where a 4-path exists."""
+def _graph(skel: np.ndarray) -> tuple[np.ndarray, np.ndarray, sparse.csr_matrix, np.ndarray, np.ndarray]:
+    """Skeleton → (ys, xs, symmetric adjacency, edge ends r, c (each undirected link once)); diagonal links
+    are dropped where a 4-path exists."""
     ys, xs = np.nonzero(skel)
     n = len(ys)
     h, w = skel.shape
@@ -129,9 +130,13 @@ def _graph(skel: np.ndarray) -> tuple[np.ndarray, np.ndarray, sparse.csr_matrix]
         cols.append(nb[ok])
     r = np.concatenate(rows)
     c = np.concatenate(cols)
-    data = np.ones(2 * len(r), np.int8)
-    adj = sparse.csr_matrix((data, (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n))
-    return ys, xs, adj
+    return ys, xs, _symmetric(r, c, n), r, c
+
+
+def _symmetric(r: np.ndarray, c: np.ndarray, n: int) -> sparse.csr_matrix:
+    """n×n CSR adjacency with a link both ways for each (r[i], c[i])."""
+    return sparse.csr_matrix((np.ones(2 * len(r), np.int8), (np.concatenate([r, c]), np.concatenate([c, r]))),
+                             shape=(n, n))
 
 
 class _UnionFind:
@@ -428,7 +433,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     skel = _skeleton(work)
     if time.perf_counter() > deadline:
         raise _Timeout
-    ys, xs, adj = _graph(skel)
+    ys, xs, adj, e_r, e_c = _graph(skel)
     n = len(ys)
     if n < 2:
         return DloResult.failure("no cable in the image (the mask has no centreline)")
@@ -441,14 +446,20 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     cxy = np.clip(np.round(coords).astype(int), 0, [w - 1, h - 1])
     rad_px = dt[cxy[:, 1], cxy[:, 0]]
 
-    # --- segments: the graph without junction pixels ---
+    # --- segments: the graph without junction pixels; junction clusters: connected junction pixels ---
+    # (both subgraphs built from the edge list: slicing the sparse matrix costs more than the rest)
     nj = ~junction
-    sub = adj[nj][:, nj]
     sub_ids = np.nonzero(nj)[0]
-    n_seg, seg_lab = connected_components(sub, directed=False)
-    # --- junction clusters: connected junction pixels ---
     jid = np.nonzero(junction)[0]
-    jsub = adj[junction][:, junction]
+    local = np.empty(n, np.int64)
+    local[sub_ids] = np.arange(len(sub_ids))
+    local[jid] = np.arange(len(jid))
+    both = nj[e_r] & nj[e_c]
+    s_r, s_c = local[e_r[both]], local[e_c[both]]
+    sub = _symmetric(s_r, s_c, len(sub_ids))
+    n_seg, seg_lab = connected_components(sub, directed=False)
+    jj = junction[e_r] & junction[e_c]
+    jsub = _symmetric(local[e_r[jj]], local[e_c[jj]], len(jid))
     n_j, j_lab = connected_components(jsub, directed=False) if len(jid) else (0, np.zeros(0, int))
     pix_cluster = np.full(n, -1, np.int64)
     pix_cluster[jid] = j_lab
@@ -464,9 +475,9 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     open_seg = first_end >= 0
     starts = first_end[open_seg]
     root = n_sub
-    ext = sparse.vstack([sparse.hstack([sub, sparse.csr_matrix((n_sub, 1), dtype=sub.dtype)]),
-                         sparse.csr_matrix((np.ones(len(starts), sub.dtype), (np.zeros(len(starts), int), starts)),
-                                           shape=(1, n_sub + 1))]).tocsr()
+    ext = sparse.csr_matrix((np.ones(2 * len(s_r) + len(starts), np.int8),
+                             (np.concatenate([s_r, s_c, np.full(len(starts), root)]),
+                              np.concatenate([s_c, s_r, starts]))), shape=(n_sub + 1, n_sub + 1))
     order, _ = breadth_first_order(ext, root, directed=True, return_predecessors=True)
     hop = np.full(n_sub, np.iinfo(np.int64).max, np.int64)
     hop[order[1:]] = np.arange(1, len(order))  # BFS order is level-monotone: its rank orders each path
