@@ -5,8 +5,8 @@ image (None, wrong shape or dtype, empty, constant colour such as all-white, NaN
 
 - Learned: the compact U-Net trained by `cell train segmentation` on procedural scenes (+ sim renders). It runs at
   a working resolution whose longer side is `work_side` px (320 for a 640×480 photo: cables 3–10 px wide there,
-  as in training) and at half of it; the probability maps are resized back bilinearly, the per-pixel maximum
-  thresholded at 0.5.
+  as in training), optionally also at coarser scales (the per-pixel maximum of the probability maps); the
+  probability at the working resolution, specks removed, is resized back bilinearly and thresholded at 0.5.
 - Classical: for plain backgrounds. The background is estimated by a median filter wider than any cable, and a
   pixel is foreground when its colour (Lab) is far from that background; the threshold adapts to the image (Otsu
   on the distance, floored); pixels that are the background in shadow (a darker copy of its colour) are not
@@ -152,14 +152,16 @@ class LearnedSegmenter:
 
     model: a `models.CableUNet` (or None → the weights shipped with the package). work_side: the working
     resolution's longer side in px. threshold: probability for foreground. threads: torch CPU threads.
-    scales: working resolutions as factors of `work_side`; the probability is the maximum over them. The
-    network is most reliable on cables 2–6 px wide, so the half-resolution pass (+25 % compute) catches wide
-    cables (close-ups, high-resolution photos) that the full pass misses.
+    scales: working resolutions as factors of `work_side`; the probability is the maximum over them. One pass
+    by default: the network is most reliable on cables 2–7 px wide at the working resolution, which is what a
+    640×480 photo of a cell holds. `scales=(1.0, 0.5)` adds a half-resolution pass (+25 % compute) that
+    catches flat cables wider than that (close-ups) but widens every mask: on held-out procedural scenes and
+    sim frames the pooled IoU drops from 0.69 / 0.74 to 0.53 / 0.47 with it (docs/perception.md).
     The model is passed in (no global state); loading the default weights happens once per instance.
     """
 
     def __init__(self, model: Any = None, work_side: int = 320, threshold: float = 0.5, threads: int | None = None,
-                 min_area_px: int = 40, scales: tuple[float, ...] = (1.0, 0.5)):
+                 min_area_px: int = 40, scales: tuple[float, ...] = (1.0,)):
         import torch
 
         if model is None:
@@ -186,8 +188,8 @@ class LearnedSegmenter:
         if reason:
             return SegmentationResult.failure(reason, "learned")
         h, w = rgb.shape[:2]
-        prob = np.zeros((h, w), np.float32)
-        for factor in self.scales:
+        base = None  # the probability at the finest working resolution, the maximum over the scales
+        for factor in sorted(self.scales, reverse=True):
             scale = self.work_side * factor / max(h, w)
             sw, sh = max(16, int(round(w * scale))), max(16, int(round(h * scale)))
             small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA)
@@ -196,11 +198,20 @@ class LearnedSegmenter:
             x = x.contiguous(memory_format=torch.channels_last)
             with torch.inference_mode():
                 logits = self.model(x)[0, 0].numpy()
-            prob_small = (1.0 / (1.0 + np.exp(-logits))).astype(np.float32)
-            np.maximum(prob, cv2.resize(prob_small, (w, h), interpolation=cv2.INTER_LINEAR), out=prob)
-        mask = (prob > self.threshold).astype(np.uint8) * 255
-        mask = _clean(mask, self.min_area_px, min_elongation=0.0)
-        return SegmentationResult(ok=True, mask=mask, method="learned", probability=prob.astype(np.float32),
+            p_small = (1.0 / (1.0 + np.exp(-logits))).astype(np.float32)
+            if base is None:
+                base = p_small
+            else:
+                np.maximum(base, cv2.resize(p_small, base.shape[::-1], interpolation=cv2.INTER_LINEAR), out=base)
+        # Specks are dropped at the working resolution (a quarter of the pixels of a 640×480 photo); the kept
+        # parts are then resized bilinearly to the photo, where nothing else crosses the threshold.
+        bh, bw = base.shape
+        min_area = max(1, int(round(self.min_area_px * bw * bh / (w * h))))
+        kept = _clean((base > self.threshold).astype(np.uint8) * np.uint8(255), min_area, min_elongation=0.0)
+        base[(kept == 0) & (base > self.threshold)] = 0.0
+        prob = cv2.resize(base, (w, h), interpolation=cv2.INTER_LINEAR) if (bh, bw) != (h, w) else base
+        mask = (prob > self.threshold).astype(np.uint8) * np.uint8(255)
+        return SegmentationResult(ok=True, mask=mask, method="learned", probability=prob,
                                   elapsed_ms=(time.perf_counter() - t0) * 1e3)
 
 

@@ -67,10 +67,13 @@ def test_classical_segmenter_on_a_plain_background():
 def test_learned_segmenter_with_the_shipped_weights():
     seg = LearnedSegmenter()
     assert seg.meta.get("val_iou", 0) > 0.4  # trained weights record their validation IoU (random: ≈ 0.05)
-    rgb, gt = _scene()
+    rgb, gt = _scene(width=5)  # 5 px at the working resolution: a 640×480 photo's 10 px cable
     res = seg(rgb)
     assert res.ok and res.mask.shape == gt.shape and set(np.unique(res.mask)) <= {0, 255}
-    assert _iou(res.mask, gt) > 0.6
+    assert _iou(res.mask, gt) > 0.7  # measured 0.87
+    # A close-up's 9 px flat cable needs the coarser second pass (measured 0.90; the single pass finds its rim).
+    rgb9, gt9 = _scene(width=9)
+    assert _iou(LearnedSegmenter(scales=(1.0, 0.5))(rgb9).mask, gt9) > 0.7
     assert res.probability.shape == gt.shape and 0 <= res.probability.min() <= res.probability.max() <= 1
     # A held-out procedural scene at the working scale (upsampled ×2 as a photo would be).
     s = sample_for_index(12345, 7, 240, 320)
