@@ -311,7 +311,7 @@ def centre_on_mask(points: np.ndarray, tangents: np.ndarray, m: np.ndarray, radi
                    step: float = 0.25, keep: np.ndarray | None = None) -> np.ndarray:
     """Points moved along their normals to the midpoint of the mask's two edges, to a fraction of a pixel.
 
-    m: H×W mask: bool, float32 in [0, 1] or uint8 0/255. radius: the cable's radius (px), one for all points or one per
+    m: H×W mask, bool or float32 in [0, 1]. radius: the cable's radius (px), one for all points or one per
     point (several cables at once). keep: points that keep their place (default: the first and the last).
 
     The edges are where the bilinearly interpolated mask crosses 0.5 on the normal line, within radius + 3 px;
@@ -319,9 +319,8 @@ def centre_on_mask(points: np.ndarray, tangents: np.ndarray, m: np.ndarray, radi
     point keeps its place when it is off the mask, when no edge lies within reach (wider than a cable there: a
     crossing, cables touching) or when the section is wider than 2·radius + 2 px.
     """
-    if m.dtype == np.bool_:
-        m = m.astype(np.float32)
-    level = 127.5 if m.dtype == np.uint8 else 0.5  # (OpenCV interpolates uint8 to 1/255, ample here)
+    if m.dtype != np.float32:
+        m = m.astype(np.float32)  # (a uint8 remap is not exact enough: 0.70 instead of 0.46 px on sim wires)
     n = len(points)
     radius = np.broadcast_to(np.asarray(radius, np.float64), (n,))
     reach = radius + 3.0
@@ -333,7 +332,6 @@ def centre_on_mask(points: np.ndarray, tangents: np.ndarray, m: np.ndarray, radi
     map_y = (points[:, 1:] + offs[None, :] * nrm[:, 1:]).astype(np.float32)
     v = cv2.remap(m, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     c = half
-    v = v.astype(np.float32) * np.float32(0.5 / level)  # 0…1, edge at 0.5
     outside = v < 0.5
     # lo: the last outside sample before the centre; hi: the first outside sample after it (within reach).
     left = outside[:, :c][:, ::-1]
@@ -421,7 +419,7 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
 
 def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: float) -> DloResult:
     h, w = m.shape
-    m255 = m.astype(np.uint8) * np.uint8(255)  # for the distance transform, the centring and the result
+    m255 = m.astype(np.uint8) * np.uint8(255)  # for the distance transform, the skeleton and the result
     dt = cv2.distanceTransform(m255, cv2.DIST_L2, 5)
     radius_est = 2.0 * float(dt.sum()) / max(1, np.count_nonzero(m))
     half = radius_est >= p.half_res_min_radius_px and min(h, w) >= 64
@@ -668,7 +666,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
                     pts = np.concatenate([tip[None], pts]) if at_start else np.concatenate([pts, tip[None]])
             paths_r[i] = (pts, r)
     if p.subpixel:
-        paths_r = _centre_paths(paths_r, m255)
+        paths_r = _centre_paths(paths_r, m.astype(np.float32))
     # A spline each; what is too short or runs along the frame is dropped.
     instances = []
     for pts, r in paths_r:
