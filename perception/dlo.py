@@ -181,6 +181,24 @@ def resample_polyline(points: np.ndarray, spacing: float = 1.0) -> np.ndarray:
     return np.stack([np.interp(t, s, points[:, 0]), np.interp(t, s, points[:, 1])], axis=1)
 
 
+def resample_polylines(lines: list[np.ndarray], spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Several polylines resampled as `resample_polyline` does, in one pass: (all points, concatenated; the
+    number of points of each line). A line of zero length gives its first point."""
+    n = np.array([len(pl) for pl in lines])
+    pts = np.concatenate(lines).astype(float)
+    step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    ends = np.cumsum(n) - 1
+    step[ends[:-1]] = 1.0  # a unit gap between one line's last point and the next one's first (never sampled)
+    s = np.concatenate([[0.0], np.cumsum(step)])
+    s0, s1 = s[ends - n + 1], s[ends]
+    length = s1 - s0
+    m = np.where(length > 0, np.maximum(2, np.ceil(length / spacing).astype(int) + 1), 1)
+    frac = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)  # 0 … m_i − 1 within each line
+    t = np.repeat(s0, m) + np.repeat(length / np.maximum(m - 1, 1), m) * frac
+    out = np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1)
+    return out, m
+
+
 def point_to_polyline(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(distance of each point (N×2) to the polyline (M×2, M ≥ 1), and whether its nearest point is one of the
     line's two ends approached from beyond, i.e. the point projects past an end; never for a one-point line)."""
@@ -634,17 +652,20 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
 
     # Each path: its ends trimmed and re-grown to the mask's edge.
     paths_r: list[tuple[np.ndarray, float]] = []
-    for pts in polylines:
+    arcs = [np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]) for pts in polylines]
+    # far too short even after re-growing its ends: not worth a spline
+    cands = [(pts, s_arc) for pts, s_arc in zip(polylines, arcs) if s_arc[-1] >= 0.5 * p.min_length_px]
+    radii = []
+    if cands:
+        # The radius: the distance transform along each path every 1 px (at the raw points, half-resolution
+        # skeleton pixels map onto pixel corners, and rounding them would favour one side).
+        q, sizes = resample_polylines([pts for pts, _ in cands], 1.0)
+        xy = np.clip(np.round(q).astype(int), 0, [w - 1, h - 1])
+        radii = [float(np.median(v)) for v in np.split(dt[xy[:, 1], xy[:, 0]], np.cumsum(sizes)[:-1])]
+    for (pts, s_arc), r in zip(cands, radii):
         if time.perf_counter() > deadline:
             raise _Timeout
-        s_arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
         length = float(s_arc[-1])
-        if length < 0.5 * p.min_length_px:
-            continue  # far too short even after re-growing its ends: not worth a spline
-        # The radius: the distance transform along the path every 1 px (at the raw points, half-resolution
-        # skeleton pixels map onto pixel corners, and rounding them would favour one side).
-        xy = np.clip(np.round(resample_polyline(pts, 1.0)).astype(int), 0, [w - 1, h - 1])
-        r = float(np.median(dt[xy[:, 1], xy[:, 0]]))
         # The skeleton's last ~radius bends toward a corner of a square-cut end: cut it off, then re-grow the
         # end straight along the direction of the part before it, up to where the mask ends (a straight
         # segment to the new end point; the centring and the fit resample it).
@@ -699,21 +720,17 @@ def _centre_paths(paths_r: list[tuple[np.ndarray, float]], m: np.ndarray) -> lis
     todo = [i for i, (pts, _) in enumerate(paths_r) if len(pts) >= 8]
     if not todo:
         return paths_r
-    qs, ts, rs = [], [], []
-    for i in todo:
-        q = resample_polyline(paths_r[i][0], 3.0)
-        k = np.arange(len(q))
-        t = q[np.minimum(k + 2, len(q) - 1)] - q[np.maximum(k - 2, 0)]
-        qs.append(q)
-        ts.append(t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9))
-        rs.append(np.full(len(q), max(paths_r[i][1], 1.0)))
-    sizes = [len(q) for q in qs]
+    q, sizes = resample_polylines([paths_r[i][0] for i in todo], 3.0)
     bounds = np.cumsum(sizes)
-    keep = np.zeros(int(bounds[-1]), bool)
+    first = np.repeat(bounds - sizes, sizes)
+    k = np.arange(len(q))
+    t = q[np.minimum(k + 2, np.repeat(bounds - 1, sizes))] - q[np.maximum(k - 2, first)]  # within each path
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
+    rs = np.repeat([max(paths_r[i][1], 1.0) for i in todo], sizes)
+    keep = np.zeros(len(q), bool)
     keep[bounds - 1] = True  # each path's two ends keep their place
-    keep[bounds - np.asarray(sizes)] = True
-    centred = np.split(centre_on_mask(np.concatenate(qs), np.concatenate(ts), m, np.concatenate(rs), keep=keep),
-                       bounds[:-1])
+    keep[bounds - sizes] = True
+    centred = np.split(centre_on_mask(q, t, m, rs, keep=keep), bounds[:-1])
     out = list(paths_r)
     for i, q in zip(todo, centred):
         # An end point keeps its place along the cable (where the mask ends) but not its sideways offset, which
