@@ -33,8 +33,8 @@ def test_scan_finds_the_wire_and_its_tip(cell):
     at = [np.array([np.interp(s[-1] - d, s, truth[:, k]) for k in range(3)]) for d in (0.035, 0.025)]
     t = (at[1] - at[0]) / np.linalg.norm(at[1] - at[0])
     cos = model.tangent_at(0.03) @ t
-    assert np.degrees(np.arccos(min(1.0, cos))) < 6.5  # measured 5.7° in this world with the least-squares
-    # splines (4.3° with FITPACK's smoothing splines; over 12 other worlds the mean went from 3.9° to 3.2°)
+    assert np.degrees(np.arccos(min(1.0, cos))) < 5.0  # measured 4.0° with the least-squares splines (4.3° with
+    # FITPACK's smoothing splines, 3.7° before the sub-pixel centring); 12 other worlds: bench --part scan
     assert any(kind == "overlay" for kind, _ in rec.artifacts)
 
 
@@ -57,7 +57,7 @@ def test_the_rule_picks_the_target_among_two_wires():
         tips = {name: c.truth.centreline(name)[-1] for name in c.truth.cables}
         assert len(tips) == 2
         # The two tips are 4.8 cm apart; a scan's tip is within a few mm of its wire's (5.6 mm for the blue one
-        # here, mostly depth; 3.6 mm mean over 12 other worlds: bench/bench_perception.py --part scan).
+        # here, mostly depth, 2.1 mm for the other; 3.6 mm mean over 12 other worlds: bench_perception --part scan).
         scan(c, colour=[0.10, 0.35, 0.90])  # the second wire is blue
         model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
         assert np.linalg.norm(model.tip - tips["cable1"]) < 0.007
