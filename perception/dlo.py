@@ -38,6 +38,7 @@ import cv2
 import numpy as np
 from scipy import sparse
 from scipy.interpolate import make_lsq_spline
+from scipy.linalg import solveh_banded
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 from skimage.morphology import skeletonize
 
@@ -407,6 +408,108 @@ def _fit_spline(points: np.ndarray, spacing: float, knot_px: float) -> tuple[np.
     return out, (spl.t, [spl.c[:, 0], spl.c[:, 1]], k), length
 
 
+def _cubic_basis(t: np.ndarray, span: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The 4 non-zero cubic B-spline basis values at each parameter `u` (P×4), for points whose knot span is
+    `span` (indices into the flat knot array `t`, with t[span] ≤ u < t[span + 1]): Cox–de Boor as in Piegl &
+    Tiller's BasisFuns, vectorised over points that may belong to different knot vectors laid end to end."""
+    left = u[:, None] - t[span[:, None] + 1 - np.arange(4)]  # left[j] = u − t[span + 1 − j]
+    right = t[span[:, None] + np.arange(4)] - u[:, None]  # right[j] = t[span + j] − u
+    basis = np.zeros((len(u), 4))
+    basis[:, 0] = 1.0
+    for j in range(1, 4):
+        saved = np.zeros(len(u))
+        for r in range(j):
+            temp = basis[:, r] / (right[:, r + 1] + left[:, j - r])
+            basis[:, r] = saved + right[:, r + 1] * temp
+            saved = left[:, j - r] * temp
+        basis[:, j] = saved
+    return basis
+
+
+def _fit_splines(lines: list[np.ndarray], spacing: float, knot_px: float) -> list[tuple[np.ndarray, tuple | None, float]]:
+    """`_fit_spline` for many paths at once: the same least-squares cubic B-splines (the same knots, so the same
+    unique solution), with one banded Cholesky solve for all of them (their normal equations form one
+    block-diagonal band) and the basis evaluated for all points together. A path too short for a cubic, or
+    whose normal equations are singular, goes through `_fit_spline` on its own."""
+    out: list = [None] * len(lines)
+    us, pts_all, arc, n_inner, idx = [], [], [], [], []
+    for i, line in enumerate(lines):
+        pts = np.asarray(line, float)
+        if len(pts) < 2:
+            out[i] = _fit_spline(pts, spacing, knot_px)
+            continue
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        if seg.max() > spacing:
+            pts = resample_polyline(pts, spacing / 2)
+            seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        if s[-1] <= 1e-9 or len(pts) < 4:
+            out[i] = _fit_spline(pts, spacing, knot_px)
+            continue
+        us.append(s / s[-1])
+        pts_all.append(pts)
+        arc.append(float(s[-1]))
+        n_inner.append(int(np.clip(round(s[-1] / knot_px) - 1, 0, len(pts) - 4)))
+        idx.append(i)
+    if not idx:
+        return out
+    n_inner = np.array(n_inner)
+    n_coef = n_inner + 4
+    coef0 = np.concatenate([[0], np.cumsum(n_coef)[:-1]])  # each path's first coefficient in the joint system
+    knots = [np.concatenate([np.zeros(4), np.linspace(0.0, 1.0, k + 2)[1:-1], np.ones(4)]) for k in n_inner]
+    knot0 = np.concatenate([[0], np.cumsum(n_coef + 4)[:-1]])
+    t_flat = np.concatenate(knots)
+
+    def spans(u: np.ndarray, which: np.ndarray) -> np.ndarray:
+        local = 3 + np.minimum(np.floor(u * (n_inner[which] + 1)).astype(int), n_inner[which])
+        return knot0[which] + local, coef0[which] + local - 3
+
+    sizes = np.array([len(u) for u in us])
+    which = np.repeat(np.arange(len(idx)), sizes)
+    u = np.concatenate(us)
+    y = np.concatenate(pts_all)
+    span, first = spans(u, which)
+    basis = _cubic_basis(t_flat, span, u)
+    n_total = int(n_coef.sum())
+    # Normal equations BᵀB c = Bᵀy in upper banded form (ab[3 + i − j, j] = (BᵀB)[i, j], i ≤ j ≤ i + 3).
+    ab = np.zeros((4, n_total))
+    for a in range(4):
+        for b in range(a, 4):
+            ab[3 - (b - a)] += np.bincount(first + b, basis[:, a] * basis[:, b], minlength=n_total)
+    rhs = np.stack([sum(np.bincount(first + a, basis[:, a] * y[:, d], minlength=n_total) for a in range(4))
+                    for d in range(2)], axis=1)
+    # A coefficient that no point reaches makes its path's block singular: such paths are fitted on their own
+    # (an identity block stands in for theirs here).
+    bad = np.zeros(len(idx), bool)
+    np.logical_or.at(bad, np.repeat(np.arange(len(idx)), n_coef), ab[3] < 1e-9)
+    if bad.any():
+        cols = np.concatenate([np.arange(coef0[k], coef0[k] + n_coef[k]) for k in np.flatnonzero(bad)])
+        ab[:, cols] = 0.0
+        ab[3, cols] = 1.0
+        rhs[cols] = 0.0
+    try:
+        coef = solveh_banded(ab, rhs, check_finite=False)
+    except np.linalg.LinAlgError:  # some path's system is singular: every path on its own
+        for k, i in enumerate(idx):
+            out[i] = _fit_spline(pts_all[k], spacing, knot_px)
+        return out
+    n_out = np.maximum(2, np.ceil(np.array(arc) / spacing).astype(int) + 1)
+    which_o = np.repeat(np.arange(len(idx)), n_out)
+    frac = np.arange(int(n_out.sum())) - np.repeat(np.cumsum(n_out) - n_out, n_out)
+    u_o = frac / np.repeat(n_out - 1, n_out)
+    span_o, first_o = spans(u_o, which_o)
+    basis_o = _cubic_basis(t_flat, span_o, u_o)
+    xy = np.einsum("pk,pkd->pd", basis_o, coef[first_o[:, None] + np.arange(4)])
+    for k, (i, piece) in enumerate(zip(idx, np.split(xy, np.cumsum(n_out)[:-1]))):
+        if bad[k]:
+            out[i] = _fit_spline(pts_all[k], spacing, knot_px)
+            continue
+        c = coef[coef0[k]:coef0[k] + n_coef[k]]
+        out[i] = (piece, (knots[k], [c[:, 0].copy(), c[:, 1].copy()], 3),
+                  float(np.linalg.norm(np.diff(piece, axis=0), axis=1).sum()))
+    return out
+
+
 def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: DloParams | None = None) -> DloResult:
     """Cable instances of a binary mask (H×W bool, or uint8 0/255); `rgb` (H×W×3 uint8) helps at crossings.
 
@@ -690,8 +793,8 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         paths_r = _centre_paths(paths_r, m.astype(np.float32))
     # A spline each; what is too short or runs along the frame is dropped.
     instances = []
-    for pts, r in paths_r:
-        out, tck, length = _fit_spline(pts, p.spacing_px, p.knot_spacing_px)
+    fits = _fit_splines([pts for pts, _ in paths_r], p.spacing_px, p.knot_spacing_px)
+    for (pts, r), (out, tck, length) in zip(paths_r, fits):
         if length < p.min_length_px or len(out) < 2:
             continue
         if _border_share(out, w, h, p.border_margin_px) > p.max_border_share:

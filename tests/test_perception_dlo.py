@@ -269,3 +269,30 @@ def test_centre_on_mask_centres_several_cables_of_different_widths_in_one_call()
     # With the thin cable's radius for all points, the wide band's far edge is out of reach: left in place.
     out_thin = centre_on_mask(pts, np.tile([1.0, 0.0], (20, 1)), m, 3.0, keep=keep)
     assert np.array_equal(out_thin[10:], pts[10:])
+
+
+@pytest.mark.parametrize("knot_px", [12.0, 1.0])  # 1 px: knots closer than the points, some blocks singular
+def test_batched_spline_fit_equals_the_fit_of_each_path(knot_px):
+    from scipy.interpolate import splev
+
+    from perception.dlo import _fit_spline, _fit_splines
+
+    rng = np.random.default_rng(3)
+    lines = []
+    for _ in range(40):
+        n = int(rng.integers(2, 200))
+        heading = np.cumsum(rng.normal(0, 0.1, n))
+        steps = rng.uniform(0.3, 6, n)[:, None]
+        lines.append(np.cumsum(np.stack([np.cos(heading), np.sin(heading)], 1) * steps, 0) + rng.normal(0, 0.3, (n, 2)))
+    lines += [np.zeros((3, 2)), np.ones((1, 2)), np.array([[0.0, 0], [5, 0], [5, 0], [5, 0], [5, 0]])]
+    batched = _fit_splines(lines, 4.0, knot_px)
+    assert len(batched) == len(lines)
+    u = np.linspace(0, 1, 9)
+    for line, (out, tck, length) in zip(lines, batched):
+        ref_out, ref_tck, ref_length = _fit_spline(line, 4.0, knot_px)
+        assert out.shape == ref_out.shape
+        np.testing.assert_allclose(out, ref_out, atol=1e-8)
+        assert length == pytest.approx(ref_length, abs=1e-8)
+        assert (tck is None) == (ref_tck is None)
+        if tck is not None:
+            np.testing.assert_allclose(np.array(splev(u, tck)), np.array(splev(u, ref_tck)), atol=1e-8)
