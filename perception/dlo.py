@@ -51,7 +51,7 @@ _OFFSETS_HALF = ((0, 1), (1, 0), (1, 1), (1, -1))  # (dy, dx): each undirected 8
 class DloParams:
     """Tuning of `extract_instances` (pixels at the mask's resolution)."""
 
-    min_length_px: float = 40.0  # shorter instances are dropped (specks, stubs)
+    min_length_px: float = 60.0  # shorter instances are dropped (specks, stubs, glimpses at the frame)
     spacing_px: float = 4.0  # output centreline point spacing
     spur_factor: float = 2.0  # spurs shorter than spur_factor·radius (+3 px) are pruned
     merge_factor: float = 2.5  # junctions closer than merge_factor·radius (+3 px) form one crossing
@@ -890,6 +890,15 @@ def contrast_support(instances: list[CableInstance], rgb: np.ndarray, min_contra
     return np.add.reduceat((d > min_contrast).astype(np.float64), np.cumsum(sizes) - sizes) / sizes
 
 
+def _empty_length(a: np.ndarray, b: np.ndarray, dt: np.ndarray) -> float:
+    """Length in px of the straight segment a→b that lies on background (distance transform 0)."""
+    dist = float(np.linalg.norm(b - a))
+    n = max(2, int(np.ceil(dist)) + 1)
+    xy = np.round(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)).astype(int)
+    xy = np.clip(xy, 0, [dt.shape[1] - 1, dt.shape[0] - 1])
+    return dist * float(np.count_nonzero(dt[xy[:, 1], xy[:, 0]] <= 0)) / n
+
+
 def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, p: DloParams, deadline: float) -> list[np.ndarray]:
     """Join free ends of different paths that face each other across a small gap (greedy, cheapest first)."""
     if len(polylines) < 2:
@@ -919,7 +928,9 @@ def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, p: DloParams, dead
         dmat = np.linalg.norm(pts[:, None] - pts[None], axis=2)
         reach = p.gap_factor * np.maximum(rs[:, None], rs[None]) + 6
         best = None
-        for a, b in zip(*np.nonzero(np.triu(dmat <= reach, 1))):
+        # Up to twice the reach when the rest of the gap is foreground: a cable lying across this one hides it
+        # (a segmenter that sees the top cable leaves the one beneath cut on both sides of it).
+        for a, b in zip(*np.nonzero(np.triu(dmat <= 2 * reach, 1))):
             la, _, pa, da, ra = flat[a]
             lb, _, pb, db, rb = flat[b]
             dist = dmat[a, b]
@@ -935,6 +946,8 @@ def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, p: DloParams, dead
             if min(along_a, along_b) < -max(ra, rb) or max(lat_a, lat_b) > lat_max:
                 continue
             if float(-da @ db) < cos_max or abs(ra - rb) > 0.5 * max(ra, rb) + 1.5:
+                continue
+            if dist > reach[a, b] and _empty_length(pa, pb, dt) > reach[a, b]:
                 continue
             c = dist + 2.0 * (lat_a + lat_b)
             if best is None or c < best[0]:

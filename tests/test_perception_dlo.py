@@ -296,3 +296,22 @@ def test_batched_spline_fit_equals_the_fit_of_each_path(knot_px):
         assert (tck is None) == (ref_tck is None)
         if tck is not None:
             np.testing.assert_allclose(np.array(splev(u, tck)), np.array(splev(u, ref_tck)), atol=1e-8)
+
+
+def test_a_cable_cut_in_two_by_one_lying_across_it_stays_one_cable():
+    # What a segmenter that sees the top cable gives: the cable beneath (7 px wide) stops 16 px short of it on
+    # both sides. Its ends are ~50 px apart, beyond the reach of an open gap for this width (5 radii + 6 px),
+    # but only the 32 px beside the top cable are empty.
+    mask = np.zeros((480, 640), np.uint8)
+    cv2.line(mask, (50, 240), (287, 240), 255, 7)
+    cv2.line(mask, (333, 240), (600, 240), 255, 7)
+    open_gap = mask.copy()
+    cv2.line(mask, (310, 40), (310, 440), 255, 13)
+    r = extract_instances(mask)
+    assert r.ok and len(r.instances) == 2
+    horizontal = max(r.instances, key=lambda i: np.ptp(i.points[:, 0]))
+    assert np.ptp(horizontal.points[:, 0]) > 520
+    # The same gap with nothing across it is too wide to bridge: two pieces.
+    r2 = extract_instances(open_gap)
+    assert r2.ok and len(r2.instances) == 2
+    assert max(np.ptp(i.points[:, 0]) for i in r2.instances) < 300
