@@ -161,7 +161,7 @@ class LearnedSegmenter:
     """
 
     def __init__(self, model: Any = None, work_side: int = 320, threshold: float = 0.5, threads: int | None = None,
-                 min_area_px: int = 40, scales: tuple[float, ...] = (1.0,)):
+                 min_area_px: int = 40, scales: tuple[float, ...] = (1.0,), low_threshold: float = 0.3):
         import torch
 
         if model is None:
@@ -175,6 +175,7 @@ class LearnedSegmenter:
         self.model = for_inference(model.eval())  # BatchNorm folded, channels-last: the same logits, faster
         self.work_side = int(work_side)
         self.threshold = float(threshold)
+        self.low_threshold = min(float(low_threshold), self.threshold)
         self.min_area_px = int(min_area_px)
         self.scales = tuple(float(f) for f in scales)
         if threads:
@@ -205,12 +206,20 @@ class LearnedSegmenter:
                 np.maximum(base, cv2.resize(p_small, base.shape[::-1], interpolation=cv2.INTER_LINEAR), out=base)
         # Specks are dropped at the working resolution (a quarter of the pixels of a 640×480 photo); the kept
         # parts are then resized bilinearly to the photo, where nothing else crosses the threshold.
+        # Hysteresis (as Canny does for edges): pixels above `low_threshold` count where they connect to pixels
+        # above `threshold`. A thin or pale cable's probability sags below 0.5 along stretches (beside a crossing,
+        # under a highlight) and one threshold cuts it into pieces.
         bh, bw = base.shape
         min_area = max(1, int(round(self.min_area_px * bw * bh / (w * h))))
-        kept = _clean((base > self.threshold).astype(np.uint8) * np.uint8(255), min_area, min_elongation=0.0)
-        base[(kept == 0) & (base > self.threshold)] = 0.0
+        weak = (base > self.low_threshold).astype(np.uint8)
+        n, labels = cv2.connectedComponents(weak, connectivity=8)
+        strong = np.zeros(n, bool)
+        strong[labels[base > self.threshold]] = True
+        strong[0] = False
+        kept = _clean((strong[labels].astype(np.uint8) * np.uint8(255)), min_area, min_elongation=0.0)
+        base[kept == 0] = 0.0
         prob = cv2.resize(base, (w, h), interpolation=cv2.INTER_LINEAR) if (bh, bw) != (h, w) else base
-        mask = (prob > self.threshold).astype(np.uint8) * np.uint8(255)
+        mask = (prob > self.low_threshold).astype(np.uint8) * np.uint8(255)
         return SegmentationResult(ok=True, mask=mask, method="learned", probability=prob,
                                   elapsed_ms=(time.perf_counter() - t0) * 1e3)
 

@@ -144,3 +144,40 @@ def test_a_wire_stub_entering_from_the_frame_is_kept_a_blob_of_its_shape_inside_
     mask = segment_classical(rgb).mask > 0
     assert mask[195:240, 152:158].mean() > 0.9
     assert mask[60:110, 60:70].sum() == 0
+
+
+def _fixed_probability(prob):
+    """Stands in for the network: a module returning the logits of a fixed probability map whatever the input
+    (the map is at the working resolution, 320×240 for a 640×480 image)."""
+    import torch
+
+    class Fixed(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.register_buffer("logits", torch.logit(torch.from_numpy(np.clip(prob, 1e-4, 1 - 1e-4)))[None, None])
+
+        def forward(self, x):
+            assert tuple(x.shape[2:]) == tuple(self.logits.shape[2:])
+            return self.logits
+
+    return Fixed()
+
+
+def test_hysteresis_keeps_a_faint_stretch_of_a_cable_and_drops_a_faint_line_on_its_own():
+    from perception.segment import LearnedSegmenter
+
+    prob = np.zeros((240, 320), np.float32)
+    prob[60:63, 20:300] = 0.9
+    prob[60:63, 120:200] = 0.4  # a pale stretch of the same cable
+    prob[150:153, 20:300] = 0.4  # a faint line touching nothing strong (texture, a seam)
+    rgb = np.full((480, 640, 3), 200, np.uint8)
+    rgb[::7] = 90  # not blank: check_image would refuse a constant image
+    one_threshold = LearnedSegmenter(model=_fixed_probability(prob), low_threshold=0.5)(rgb)
+    hysteresis = LearnedSegmenter(model=_fixed_probability(prob), low_threshold=0.3)(rgb)
+    assert one_threshold.ok and hysteresis.ok
+    n_one, _ = cv2.connectedComponents(one_threshold.mask, connectivity=8)
+    n_hys, _ = cv2.connectedComponents(hysteresis.mask, connectivity=8)
+    assert n_one - 1 == 2  # the cable in two pieces
+    assert n_hys - 1 == 1  # one cable
+    assert hysteresis.mask[122, 320] == 255  # the pale stretch (row 61, column 160 at the working scale)
+    assert not hysteresis.mask[290:320].any()  # the faint line alone is not foreground
