@@ -126,9 +126,11 @@ def train_segmentation(out_dir, seed, epochs, samples_per_epoch, batch_size, ren
               help="Folder for <stem>_mask.png, <stem>.json (and <stem>_overlay.png).")
 @click.option("--json", "as_json", is_flag=True, help="Also print the results as a JSON list on stdout.")
 @click.option("--overlay", is_flag=True, help="Also write <stem>_overlay.png: the splines drawn on the image.")
-@click.option("--segmenter", type=click.Choice(["learned", "classical"]), default="learned", show_default=True)
+@click.option("--segmenter", type=click.Choice(["learned", "classical"]), default=None,
+              help="Cable segmenter [default: classical, the better of the two on real photos (docs/perception.md); "
+                   "learned when --weights is given].")
 @click.option("--weights", type=click.Path(exists=True, dir_okay=False), default=None,
-              help="Segmenter weights (default: the ones shipped with harnesscell).")
+              help="Weights of the learned segmenter (default: the ones shipped with harnesscell).")
 def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights):
     """Find the cables in photos: a mask, and per cable an ordered centreline, its radius and endpoints."""
     import json
@@ -140,6 +142,10 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights):
     from perception.annotate import draw_instances
     from perception.dlo import perceive_dlo
 
+    if segmenter is None:
+        segmenter = "learned" if weights else "classical"
+    elif weights and segmenter == "classical":
+        raise CellError("--weights: only the learned segmenter has weights (drop --weights, or use --segmenter learned)")
     seg = None
     if segmenter == "learned":
         from models.weights import load_segmenter
@@ -167,7 +173,7 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights):
         stem = path.stem
         cv2.imwrite(str(out / f"{stem}_mask.png"), mask)
         doc = {"image": str(path), "width": w, "height": h, "ok": res.ok, "reason": res.reason,
-               "instances": [inst.to_json() for inst in res.instances], "mask": f"{stem}_mask.png",
+               "segmenter": segmenter, "instances": [inst.to_json() for inst in res.instances], "mask": f"{stem}_mask.png",
                "elapsed_ms": {k: round(float(res.elapsed_ms.get(k, 0.0)), 2)
                               for k in ("segment", "instances", "total")}}
         if overlay:

@@ -52,7 +52,7 @@ def test_perceive_dlo_with_the_learned_segmenter_and_a_blank_image(tmp_path):
     blank = tmp_path / "blank.png"
     cv2.imwrite(str(blank), np.full((120, 160, 3), 255, np.uint8))
     out = tmp_path / "o"
-    r = CliRunner().invoke(cli, ["perceive", "dlo", str(img), str(blank), "--out", str(out)])
+    r = CliRunner().invoke(cli, ["perceive", "dlo", str(img), str(blank), "--out", str(out), "--segmenter", "learned"])
     assert r.exit_code == 0, r.output
     doc = json.loads((out / "blank.json").read_text())
     assert doc["instances"] == [] and doc["ok"] is False and "blank" in doc["reason"]
@@ -73,3 +73,19 @@ def test_perceive_dlo_unreadable_image_is_one_line(tmp_path):
 def test_train_segmentation_rejects_bad_numbers_and_missing_renders(tmp_path):
     r = CliRunner().invoke(cli, ["train", "segmentation", "--epochs", "0", "--out", str(tmp_path)])
     assert r.exit_code != 0 and "--epochs" in r.output
+
+
+def test_perceive_dlo_segmenter_default_is_classical_and_weights_imply_learned(tmp_path):
+    from models.weights import DEFAULT_WEIGHTS
+
+    img = _photo(tmp_path / "a.png")
+    r = CliRunner().invoke(cli, ["perceive", "dlo", str(img), "--out", str(tmp_path / "d")])
+    assert r.exit_code == 0, r.output
+    assert json.loads((tmp_path / "d" / "a.json").read_text())["segmenter"] == "classical"
+    r = CliRunner().invoke(cli, ["perceive", "dlo", str(img), "--out", str(tmp_path / "w"),
+                                 "--weights", str(DEFAULT_WEIGHTS)])
+    assert r.exit_code == 0, r.output
+    assert json.loads((tmp_path / "w" / "a.json").read_text())["segmenter"] == "learned"
+    r = CliRunner().invoke(cli, ["perceive", "dlo", str(img), "--out", str(tmp_path / "x"),
+                                 "--weights", str(DEFAULT_WEIGHTS), "--segmenter", "classical"])
+    assert r.exit_code == 1 and "--weights" in r.output and "Traceback" not in r.output
