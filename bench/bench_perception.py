@@ -8,6 +8,7 @@ Parts:
   count accuracy, instance F1, mean centreline error (perception.metrics defines them), for the learned and the
   classical segmenter, and for the ground-truth mask (the instance stage alone).
 - sim: frames of the MuJoCo cell (held-out seeds) with ground-truth masks and centrelines: the same figures.
+- procedural: 60 held-out procedural scenes (textured, cluttered backgrounds; models.synth) at 640×480: the same.
 - shape3d: a cable (random smooth 3D curve, 2 mm thick) rendered by an exact pinhole model into 3–5 gripper-camera
   views at 0.25–0.35 m; RGB → segmentation → instance → `triangulate_cable`; RMS 3D error vs the true curve.
 - tip: a grasped cable's stick-out rendered in the gripper camera (fixed depth) and the side camera (unknown
@@ -157,6 +158,34 @@ def bench_sim(segmenters, n_cells=8):
             r = perceive_dlo(rgb, segmenter=seg, method="learned" if seg is not None else "classical")
             t.failures += not r.ok
             t.add(r.mask, gt, [i.points for i in r.instances], lines)
+        table.add_row(*t.row(seg_name))
+    console.print(table)
+
+
+def bench_procedural(segmenters, n=60, seed=9_000_001):
+    """Held-out procedural scenes (models.synth, a seed no training run uses), drawn at the segmenter's working
+    resolution and enlarged ×2 to 640×480: textured and cluttered backgrounds that real dev photos lack."""
+    from models.synth import sample_for_index
+
+    scenes = []
+    for i in range(n):
+        s = sample_for_index(seed, i, 240, 320)
+        rgb = cv2.resize(s.rgb, (640, 480), interpolation=cv2.INTER_LINEAR)
+        gt = cv2.resize(s.mask * np.uint8(255), (640, 480), interpolation=cv2.INTER_NEAREST)
+        lines = []
+        for line in s.centrelines:  # the visible part of each cable, in photo pixels
+            px = line * 2 + 0.5
+            px = px[(px[:, 0] >= 0) & (px[:, 0] < 640) & (px[:, 1] >= 0) & (px[:, 1] < 480)]
+            if len(px) > 30:
+                lines.append(px)
+        scenes.append((rgb, gt, lines))
+    table = _table(f"procedural scenes: {n} held out (seed {seed}, 640×480)")
+    for seg_name, seg in segmenters.items():
+        t = Tally()
+        for rgb, gt, lines in track(scenes, description=f"procedural/{seg_name}", console=console):
+            r = perceive_dlo(rgb, segmenter=seg, method="learned" if seg is not None else "classical")
+            t.failures += not r.ok
+            t.add(r.mask if r.mask is not None else np.zeros_like(gt), gt, [i.points for i in r.instances], lines)
         table.add_row(*t.row(seg_name))
     console.print(table)
 
@@ -488,7 +517,7 @@ def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.j
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["all", "real", "sim", "shape3d", "tip", "scan", "speed"], default="all")
+    ap.add_argument("--part", choices=["all", "real", "sim", "procedural", "shape3d", "tip", "scan", "speed"], default="all")
     ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
     ap.add_argument("--limit", type=int, default=None, help="only the first N real photos")
     ap.add_argument("--trials", type=int, default=20)
@@ -515,6 +544,8 @@ def main():
         bench_real(segs, args.limit)
     if args.part in ("all", "sim"):
         bench_sim(segs)
+    if args.part in ("all", "procedural"):
+        bench_procedural(segs)
     geo = {"learned": learned, "classical": None, "truth": "truth"}
     geo_names = ["truth", "learned", "classical"] if args.geometry_mask == "all" else [args.geometry_mask]
     if args.part in ("all", "shape3d"):
