@@ -425,6 +425,15 @@ def bench_speed(segmenter, limit=30):
         extract_instances(gt_mask, params=plain)
         plain_ms.append((time.perf_counter() - t0) * 1e3)
     rows.append(("  … without the sub-pixel centring", "—", plain_ms))
+    seg_ms, inst_ms, total_ms = [], [], []  # the CLI's default; before any torch call: its idle
+    # OpenMP threads keep spinning for a while after one and slow the numpy work down
+    for name, rgb, gt_mask, _ in items:
+        r = perceive_dlo(rgb, method="classical")
+        seg_ms.append(r.elapsed_ms["segment"])
+        inst_ms.append(r.elapsed_ms["instances"])
+        total_ms.append(r.elapsed_ms["total"])
+    rows += [("instances + splines (classical mask)", "—", inst_ms), ("classical segmenter", "—", seg_ms),
+             ("full pipeline (classical)", "—", total_ms)]
     for threads in (1, 2):
         torch.set_num_threads(threads)
         seg_ms, inst_ms, total_ms = [], [], []
