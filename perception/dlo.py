@@ -435,6 +435,7 @@ def _fit_splines(lines: list[np.ndarray], spacing: float, knot_px: float) -> lis
     us, pts_all, arc, n_inner, idx = [], [], [], [], []
     for i, line in enumerate(lines):
         pts = np.asarray(line, float)
+        pts = pts[np.isfinite(pts).all(axis=1)]  # never expected; a non-finite point would break the knot search
         if len(pts) < 2:
             out[i] = _fit_spline(pts, spacing, knot_px)
             continue

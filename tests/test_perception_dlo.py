@@ -287,6 +287,10 @@ def test_batched_spline_fit_equals_the_fit_of_each_path(knot_px):
     lines += [np.zeros((3, 2)), np.ones((1, 2)), np.array([[0.0, 0], [5, 0], [5, 0], [5, 0], [5, 0]])]
     batched = _fit_splines(lines, 4.0, knot_px)
     assert len(batched) == len(lines)
+    with_nan = lines[0].copy()
+    with_nan[len(with_nan) // 2] = np.nan
+    out, _, length = _fit_splines([with_nan], 4.0, knot_px)[0]
+    assert np.isfinite(out).all() and length > 0
     u = np.linspace(0, 1, 9)
     for line, (out, tck, length) in zip(lines, batched):
         ref_out, ref_tck, ref_length = _fit_spline(line, 4.0, knot_px)
