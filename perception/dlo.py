@@ -68,6 +68,12 @@ class DloParams:
     max_border_share: float = 0.5  # … for more than this share of its length is a frame/edge artefact
     min_contrast: float = 10.0  # with an image: Lab distance (L weighted 0.6) of the centre from both sides …
     min_contrast_support: float = 0.5  # … that this share of a cable's length must reach (0 = no check)
+    # With an image: an edge between two surfaces (a board's edge on the plate under it, a seam) is dark, differs
+    # from both sides and passes the check above; it is dropped when it is this long, this straight (RMS px
+    # from its line), and its two sides differ along all but this share of it (a cable lies on one surface).
+    seam_min_length_px: float = 160.0
+    seam_max_rms_px: float = 1.0
+    seam_max_alike: float = 0.1
     time_budget_ms: float = 500.0  # hard limit; past it, the result is a failure with a reason
 
 
@@ -762,10 +768,14 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     radii = []
     if cands:
         # The radius: the distance transform along each path every 1 px (at the raw points, half-resolution
-        # skeleton pixels map onto pixel corners, and rounding them would favour one side).
+        # skeleton pixels map onto pixel corners, and rounding them would favour one side). A half-resolution
+        # skeleton of a band an odd number of px wide lies 1.5 px off its middle, where the distance transform
+        # reads 1.5 px short; its largest value within 2 px is the radius (along a cable it is flat, so this
+        # adds nothing at the middle), and the centring below, whose reach the radius sets, then finds both edges.
         q, sizes = resample_polylines([pts for pts, _ in cands], 1.0)
         xy = np.clip(np.round(q).astype(int), 0, [w - 1, h - 1])
-        radii = [float(np.median(v)) for v in np.split(dt[xy[:, 1], xy[:, 0]], np.cumsum(sizes)[:-1])]
+        dt_r = cv2.dilate(dt, np.ones((5, 5), np.uint8)) if half else dt
+        radii = [float(np.median(v)) for v in np.split(dt_r[xy[:, 1], xy[:, 0]], np.cumsum(sizes)[:-1])]
     for (pts, s_arc), r in zip(cands, radii):
         if time.perf_counter() > deadline:
             raise _Timeout
@@ -803,13 +813,21 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         instances.append(CableInstance(points=out, radius_px=r, tck=tck, length_px=length))
     if use_rgb and p.min_contrast_support > 0 and instances:
         # Differs from the surface on at most one side: an edge, a seam or a shadow, not a cable.
-        support = contrast_support(instances, rgb, p.min_contrast)
-        instances = [inst for inst, sup in zip(instances, support) if sup >= p.min_contrast_support]
+        support, alike = contrast_support(instances, rgb, p.min_contrast)
+        instances = [inst for inst, sup, same in zip(instances, support, alike) if sup >= p.min_contrast_support
+                     and not (same < p.seam_max_alike and inst.length_px >= p.seam_min_length_px
+                              and _straightness_px(inst.points) < p.seam_max_rms_px)]
     instances.sort(key=lambda c: -c.length_px)
     if not instances:
         return DloResult.failure("no cable in the image (no centreline longer than "
                                  f"{p.min_length_px:.0f} px)", mask=m255)
     return DloResult(ok=True, instances=instances, mask=m255, crossings=crossings)
+
+
+def _straightness_px(points: np.ndarray) -> float:
+    """RMS distance in px of a polyline's points from their principal line."""
+    c = points - points.mean(axis=0)
+    return float(np.linalg.svd(c, compute_uv=False)[-1] / np.sqrt(len(points)))
 
 
 def _border_share(points: np.ndarray, w: int, h: int, margin: float) -> float:
@@ -852,8 +870,9 @@ def _centre_paths(paths_r: list[tuple[np.ndarray, float]], m: np.ndarray) -> lis
 
 
 def contrast_support(instances: list[CableInstance], rgb: np.ndarray, min_contrast: float,
-                     gap_px: float = 2.5) -> np.ndarray:
-    """Per cable, the share of its length whose centre colour differs from the surface on *both* sides.
+                     gap_px: float = 2.5) -> tuple[np.ndarray, np.ndarray]:
+    """Per cable, (the share of its length whose centre colour differs from the surface on *both* sides, the
+    share where its two sides are alike — within `min_contrast` of each other).
 
     At the instances' points (every `spacing_px` along the spline), the (3×3-averaged) colour on the
     centreline is compared in Lab (L weighted 0.6, so that shading counts less than hue) with the colours one
@@ -888,7 +907,10 @@ def contrast_support(instances: list[CableInstance], rgb: np.ndarray, min_contra
     lr = right - left
     u = np.clip(((centre - left) * lr).sum(axis=1) / np.maximum((lr * lr).sum(axis=1), 1e-6), 0.0, 1.0)
     d = np.linalg.norm(centre - (left + u[:, None] * lr), axis=1)
-    return np.add.reduceat((d > min_contrast).astype(np.float64), np.cumsum(sizes) - sizes) / sizes
+    first = np.cumsum(sizes) - sizes
+    alike = np.linalg.norm(lr, axis=1) <= min_contrast
+    return (np.add.reduceat((d > min_contrast).astype(np.float64), first) / sizes,
+            np.add.reduceat(alike.astype(np.float64), first) / sizes)
 
 
 def _empty_length(a: np.ndarray, b: np.ndarray, dt: np.ndarray) -> float:

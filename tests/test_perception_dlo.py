@@ -203,6 +203,23 @@ def test_an_edge_between_two_surfaces_is_not_a_cable():
     assert _dist_to_curve(with_image.instances[0].points, cable).max() < 3.0
 
 
+
+def test_a_dark_seam_between_two_surfaces_is_not_a_cable_a_straight_cable_on_one_surface_is():
+    """A board's edge on the plate under it: a dark straight line that differs from both sides (so the
+    contrast check passes it), with a different surface on each side. The same dark line on one surface is a
+    taut cable and stays."""
+    rgb = np.full((480, 640, 3), 210, np.uint8)
+    rgb[330:] = (120, 90, 60)  # a copper-coloured plate below row 330
+    cv2.line(rgb, (60, 330), (580, 330), (40, 40, 40), 4, cv2.LINE_AA)  # the board's dark edge
+    cv2.line(rgb, (60, 150), (580, 150), (40, 40, 40), 4, cv2.LINE_AA)  # a taut cable on the board
+    m = np.zeros((480, 640), np.uint8)
+    cv2.line(m, (60, 330), (580, 330), 255, 6)
+    cv2.line(m, (60, 150), (580, 150), 255, 6)
+    r = extract_instances(m, rgb)
+    assert r.ok and len(r.instances) == 1
+    assert abs(float(np.median(r.instances[0].points[:, 1])) - 150) < 2
+    assert len(extract_instances(m, rgb, DloParams(seam_max_alike=0.0)).instances) == 2  # the check off
+
 def test_perceive_dlo_reports_the_mask_of_the_accepted_cables():
     from perception.dlo import perceive_dlo
 
@@ -319,3 +336,21 @@ def test_a_cable_cut_in_two_by_one_lying_across_it_stays_one_cable():
     r2 = extract_instances(open_gap)
     assert r2.ok and len(r2.instances) == 2
     assert max(np.ptp(i.points[:, 0]) for i in r2.instances) < 300
+
+
+@pytest.mark.parametrize("thickness", [5, 6, 10])  # bands 7, 7 and 11 px wide: skeletonised at half resolution
+def test_a_band_an_odd_number_of_pixels_wide_is_centred(thickness):
+    # At half resolution such a band is an even number of pixels wide and its skeleton takes one of the two
+    # middle rows: 1.5 px off at full resolution, with the distance transform 1.5 px short there.
+    for horizontal in (True, False):
+        m = np.zeros((480, 640), np.uint8)
+        if horizontal:
+            cv2.line(m, (60, 150), (580, 150), 255, thickness)
+        else:
+            cv2.line(m, (150, 40), (150, 440), 255, thickness)
+        inst = extract_instances(m).instances[0]
+        along, across = (0, 1) if horizontal else (1, 0)
+        mid = inst.points[(inst.points[:, along] > 200) & (inst.points[:, along] < 400)]
+        assert np.abs(mid[:, across] - 150).max() < 0.2
+        width = np.count_nonzero(m[:, 300] if horizontal else m[240])
+        assert inst.radius_px >= width / 2
