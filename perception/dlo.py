@@ -381,6 +381,28 @@ def centre_on_mask(points: np.ndarray, tangents: np.ndarray, m: np.ndarray, radi
     return out
 
 
+def _spline_setup(points: np.ndarray, spacing: float,
+                  knot_px: float) -> tuple[np.ndarray, np.ndarray | None, int, np.ndarray | None]:
+    """What `_fit_spline` and `_fit_splines` fit: (the points, resampled every spacing/2 px where two lie further
+    apart than `spacing`; their arc length from the first; the degree, cubic where 4 points allow; the clamped
+    knots, uniform in arc-length fraction about every `knot_px` px). The knots are None for fewer than 2 points
+    or a curve of zero length."""
+    pts = np.asarray(points, float)
+    if len(pts) < 2:
+        return pts, None, 0, None
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    if seg.max() > spacing:
+        pts = resample_polyline(pts, spacing / 2)
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 1e-9:
+        return pts, s, 0, None
+    k = min(3, len(pts) - 1)
+    n_inner = int(np.clip(round(s[-1] / knot_px) - 1, 0, len(pts) - k - 1))
+    knots = np.concatenate([np.zeros(k + 1), np.linspace(0.0, 1.0, n_inner + 2)[1:-1], np.ones(k + 1)])
+    return pts, s, k, knots
+
+
 def _fit_spline(points: np.ndarray, spacing: float, knot_px: float) -> tuple[np.ndarray, tuple | None, float]:
     """Least-squares cubic B-spline through ordered points → (points every `spacing` px, tck, length px).
 
@@ -390,20 +412,10 @@ def _fit_spline(points: np.ndarray, spacing: float, knot_px: float) -> tuple[np.
     smoothing spline adds knots until a residual target is met: 2–3× the time, and on a noisy arc a worse fit),
     and one banded least-squares solve. `tck` is in `splprep`'s form, so `splev` evaluates it.
     """
-    pts = np.asarray(points, float)
-    if len(pts) < 2:
-        return pts, None, 0.0
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    if seg.max() > spacing:
-        pts = resample_polyline(pts, spacing / 2)
-        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    if s[-1] <= 1e-9:
+    pts, s, k, knots = _spline_setup(points, spacing, knot_px)
+    if knots is None:
         return pts[:1], None, 0.0
     u = s / s[-1]
-    k = min(3, len(pts) - 1)
-    n_inner = int(np.clip(round(s[-1] / knot_px) - 1, 0, len(pts) - k - 1))
-    knots = np.concatenate([np.zeros(k + 1), np.linspace(0.0, 1.0, n_inner + 2)[1:-1], np.ones(k + 1)])
     try:
         spl = make_lsq_spline(u, pts, knots, k=k)
     except (ValueError, np.linalg.LinAlgError):  # a degenerate curve: keep the polyline
@@ -438,32 +450,24 @@ def _fit_splines(lines: list[np.ndarray], spacing: float, knot_px: float) -> lis
     block-diagonal band) and the basis evaluated for all points together. A path too short for a cubic, or
     whose normal equations are singular, goes through `_fit_spline` on its own."""
     out: list = [None] * len(lines)
-    us, pts_all, arc, n_inner, idx = [], [], [], [], []
+    us, pts_all, arc, knots, idx = [], [], [], [], []
     for i, line in enumerate(lines):
         pts = np.asarray(line, float)
         pts = pts[np.isfinite(pts).all(axis=1)]  # never expected; a non-finite point would break the knot search
-        if len(pts) < 2:
-            out[i] = _fit_spline(pts, spacing, knot_px)
-            continue
-        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-        if seg.max() > spacing:
-            pts = resample_polyline(pts, spacing / 2)
-            seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-        s = np.concatenate([[0.0], np.cumsum(seg)])
-        if s[-1] <= 1e-9 or len(pts) < 4:
+        pts, s, k, t = _spline_setup(pts, spacing, knot_px)
+        if t is None or k < 3:
             out[i] = _fit_spline(pts, spacing, knot_px)
             continue
         us.append(s / s[-1])
         pts_all.append(pts)
         arc.append(float(s[-1]))
-        n_inner.append(int(np.clip(round(s[-1] / knot_px) - 1, 0, len(pts) - 4)))
+        knots.append(t)
         idx.append(i)
     if not idx:
         return out
-    n_inner = np.array(n_inner)
-    n_coef = n_inner + 4
+    n_coef = np.array([len(t) - 4 for t in knots])
+    n_inner = n_coef - 4
     coef0 = np.concatenate([[0], np.cumsum(n_coef)[:-1]])  # each path's first coefficient in the joint system
-    knots = [np.concatenate([np.zeros(4), np.linspace(0.0, 1.0, k + 2)[1:-1], np.ones(4)]) for k in n_inner]
     knot0 = np.concatenate([[0], np.cumsum(n_coef + 4)[:-1]])
     t_flat = np.concatenate(knots)
 
