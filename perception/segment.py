@@ -212,13 +212,14 @@ class LearnedSegmenter:
         # under a highlight) and one threshold cuts it into pieces.
         bh, bw = base.shape
         min_area = max(1, int(round(self.min_area_px * bw * bh / (w * h))))
+        # One labelling does both: a component is kept when it reaches `threshold` and is no speck.
         weak = (base > self.low_threshold).astype(np.uint8)
-        n, labels = cv2.connectedComponents(weak, connectivity=8)
-        strong = np.zeros(n, bool)
-        strong[labels[base > self.threshold]] = True
-        strong[0] = False
-        kept = _clean((strong[labels].astype(np.uint8) * np.uint8(255)), min_area, min_elongation=0.0)
-        base[kept == 0] = 0.0
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(weak, connectivity=8)
+        keep = np.zeros(n, bool)
+        keep[labels[base > self.threshold]] = True
+        keep &= stats[:, cv2.CC_STAT_AREA] >= min_area
+        keep[0] = False
+        base[~keep[labels]] = 0.0
         prob = cv2.resize(base, (w, h), interpolation=cv2.INTER_LINEAR) if (bh, bw) != (h, w) else base
         mask = (prob > self.low_threshold).astype(np.uint8) * np.uint8(255)
         return SegmentationResult(ok=True, mask=mask, method="learned", probability=prob,
