@@ -88,6 +88,18 @@ def _table(title):
     return t
 
 
+def _score_segmenters(table, segmenters, frames, label):
+    """A row per segmenter: each frame (rgb, ground-truth mask, centrelines) through `perceive_dlo`, pooled. An
+    image without a result counts with an empty mask (its cable pixels are missed, not left out)."""
+    for seg_name, seg in segmenters.items():
+        t = Tally()
+        for rgb, gt, lines in track(frames, description=f"{label}/{seg_name}", console=console):
+            r = perceive_dlo(rgb, segmenter=seg, method="learned" if seg is not None else "classical")
+            t.failures += not r.ok
+            t.add(r.mask if r.mask is not None else np.zeros_like(gt), gt, [i.points for i in r.instances], lines)
+        table.add_row(*t.row(seg_name))
+
+
 def load_dev(limit=None):
     items = []
     for jpg in sorted(glob.glob(str(DEV / "*.jpg")))[:limit]:
@@ -114,13 +126,7 @@ def bench_real(segmenters, limit=None):
         r = extract_instances(gt_mask)
         oracle.failures += not r.ok
         oracle.add(None, gt_mask, [i.points for i in r.instances], lines)
-    for seg_name, seg in segmenters.items():
-        t = Tally()
-        for name, rgb, gt_mask, lines in track(items, description=f"real/{seg_name}", console=console):
-            r = perceive_dlo(rgb, segmenter=seg, method="learned" if seg is not None else "classical")
-            t.failures += not r.ok
-            t.add(r.mask, gt_mask, [i.points for i in r.instances], lines)
-        table.add_row(*t.row(seg_name))
+    _score_segmenters(table, segmenters, [(rgb, gt_mask, lines) for _, rgb, gt_mask, lines in items], "real")
     table.add_row(*oracle.row("ground-truth mask"))
     console.print(table)
 
@@ -152,13 +158,7 @@ def bench_sim(segmenters, n_cells=8):
             for close in cell.closers:
                 close()
     table = _table(f"sim renders: {len(frames)} frames from {n_cells} randomised cells (640×480)")
-    for seg_name, seg in segmenters.items():
-        t = Tally()
-        for cam, rgb, gt, lines in frames:
-            r = perceive_dlo(rgb, segmenter=seg, method="learned" if seg is not None else "classical")
-            t.failures += not r.ok
-            t.add(r.mask, gt, [i.points for i in r.instances], lines)
-        table.add_row(*t.row(seg_name))
+    _score_segmenters(table, segmenters, [(rgb, gt, lines) for _, rgb, gt, lines in frames], "sim")
     console.print(table)
 
 
@@ -180,13 +180,7 @@ def bench_procedural(segmenters, n=60, seed=9_000_001):
                 lines.append(px)
         scenes.append((rgb, gt, lines))
     table = _table(f"procedural scenes: {n} held out (seed {seed}, 640×480)")
-    for seg_name, seg in segmenters.items():
-        t = Tally()
-        for rgb, gt, lines in track(scenes, description=f"procedural/{seg_name}", console=console):
-            r = perceive_dlo(rgb, segmenter=seg, method="learned" if seg is not None else "classical")
-            t.failures += not r.ok
-            t.add(r.mask if r.mask is not None else np.zeros_like(gt), gt, [i.points for i in r.instances], lines)
-        table.add_row(*t.row(seg_name))
+    _score_segmenters(table, segmenters, scenes, "procedural")
     console.print(table)
 
 
@@ -425,27 +419,21 @@ def bench_speed(segmenter, limit=30):
         extract_instances(gt_mask, params=plain)
         plain_ms.append((time.perf_counter() - t0) * 1e3)
     rows.append(("  … without the sub-pixel centring", "—", plain_ms))
-    seg_ms, inst_ms, total_ms = [], [], []  # the CLI's default; before any torch call: its idle
-    # OpenMP threads keep spinning for a while after one and slow the numpy work down
-    for name, rgb, gt_mask, _ in items:
-        r = perceive_dlo(rgb, method="classical")
-        seg_ms.append(r.elapsed_ms["segment"])
-        inst_ms.append(r.elapsed_ms["instances"])
-        total_ms.append(r.elapsed_ms["total"])
-    rows += [("instances + splines (classical mask)", "—", inst_ms), ("classical segmenter", "—", seg_ms),
-             ("full pipeline (classical)", "—", total_ms)]
+
+    def pipeline_rows(name, threads, **kwargs):  # each photo through perceive_dlo once: its three timings
+        ms = [perceive_dlo(rgb, **kwargs).elapsed_ms for _, rgb, _, _ in items]
+        return [(f"instances + splines ({name} mask)", threads, [e["instances"] for e in ms]),
+                (f"{name} segmenter", threads, [e["segment"] for e in ms]),
+                (f"full pipeline ({name})", threads, [e["total"] for e in ms])]
+
+    # The CLI's default first, before any torch call: the network's idle OpenMP threads keep spinning for a
+    # while after one and slow the numpy work down.
+    rows += pipeline_rows("classical", "—", method="classical")
     for threads in (1, 2):
         torch.set_num_threads(threads)
-        seg_ms, inst_ms, total_ms = [], [], []
         for _ in range(2):  # warm-up
             perceive_dlo(items[0][1], segmenter=segmenter)
-        for name, rgb, gt_mask, _ in items:
-            r = perceive_dlo(rgb, segmenter=segmenter)
-            seg_ms.append(r.elapsed_ms["segment"])
-            inst_ms.append(r.elapsed_ms["instances"])
-            total_ms.append(r.elapsed_ms["total"])
-        rows += [("instances + splines (learned mask)", threads, inst_ms), ("learned segmenter", threads, seg_ms),
-                 ("full pipeline (learned)", threads, total_ms)]
+        rows += pipeline_rows("learned", threads, segmenter=segmenter)
     torch.set_num_threads(1)
     load = os.getloadavg()[0]
     t = Table(title=f"speed per 640×480 photo ({len(items)} photos, {os.cpu_count()} CPU cores, "
