@@ -230,3 +230,16 @@ async def test_a_device_fault_is_a_notification_and_the_cell_stays_faulted_until
         assert not app.start(tmp_path / "recipes" / "quick.yaml")  # refused while faulted
         await pilot.press("r")
         await wait_for(pilot, lambda: app.lifecycle.state == "idle", what="reset")
+
+
+@pytest.mark.asyncio
+async def test_the_status_timer_survives_a_screen_whose_children_are_gone(app):
+    # While the app shuts down it removes a screen's children before the screen's half-second timer stops;
+    # a tick in between once crashed the app (NoMatches on StatusLines).
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.press("2")
+        await pilot.pause()
+        run = app.get_screen("run")
+        await run.query_one("#run-status").remove()
+        run.refresh_status()  # nothing to draw on, and no error
+        assert not run.query("#run-status")

@@ -115,7 +115,7 @@ class RunScreen(Screen):
             text.append("no run yet: pick a recipe (1) and start it (g)", style="italic")
             text.append("\ncell ")
             text.append(f" {state} ", style=STATE_STYLE.get(state, "bold"))
-            self.query_one(StatusLines).set(text)
+            self._set_status(text)
             return
         text.append(live.recipe.name, style="bold")
         text.append(f"  trial {min(live.trial + 1, live.trials)}/{live.trials}")
@@ -151,7 +151,13 @@ class RunScreen(Screen):
                 text.append(path.split("/")[-1], style="bold yellow")
                 if feedback:
                     text.append(f" — {feedback}", style="italic cyan")
-        self.query_one(StatusLines).set(text)
+        self._set_status(text)
+
+    def _set_status(self, text: Text) -> None:
+        # The half-second timer can fire while the app tears the screen down and its children are already
+        # gone: then there is nothing to draw on.
+        for lines in self.query(StatusLines):
+            lines.set(text)
 
     def _add_attempt(self, row) -> None:
         table = self.query_one("#run-attempts", DataTable)
