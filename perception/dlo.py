@@ -73,7 +73,7 @@ class DloParams:
     # from its line), and its two sides differ along all but this share of it (a cable lies on one surface).
     seam_min_length_px: float = 160.0
     seam_max_rms_px: float = 1.0
-    seam_max_alike: float = 0.1
+    seam_max_alike: float = 0.1  # (0 = no seam check)
     time_budget_ms: float = 500.0  # hard limit; past it, the result is a failure with a reason
 
 
@@ -762,7 +762,11 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         if len(pts) >= 2:
             polylines.append(pts)
 
-    polylines = _bridge_gaps(polylines, dt, p, deadline)
+    # The radius is read off `dt_r`: a half-resolution skeleton of a band an odd number of px wide lies 1.5 px
+    # off its middle, where the distance transform reads 1.5 px short; its largest value within 2 px is the
+    # radius (along a cable it is flat, so this adds nothing at the middle).
+    dt_r = cv2.dilate(dt, np.ones((5, 5), np.uint8)) if half else dt
+    polylines = _bridge_gaps(polylines, dt, dt_r, p, deadline)
 
     # Each path: its ends trimmed and re-grown to the mask's edge.
     paths_r: list[tuple[np.ndarray, float]] = []
@@ -771,14 +775,11 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     cands = [(pts, s_arc) for pts, s_arc in zip(polylines, arcs) if s_arc[-1] >= 0.5 * p.min_length_px]
     radii = []
     if cands:
-        # The radius: the distance transform along each path every 1 px (at the raw points, half-resolution
-        # skeleton pixels map onto pixel corners, and rounding them would favour one side). A half-resolution
-        # skeleton of a band an odd number of px wide lies 1.5 px off its middle, where the distance transform
-        # reads 1.5 px short; its largest value within 2 px is the radius (along a cable it is flat, so this
-        # adds nothing at the middle), and the centring below, whose reach the radius sets, then finds both edges.
+        # The radius: `dt_r` along each path every 1 px (at the raw points, half-resolution skeleton pixels map
+        # onto pixel corners, and rounding them would favour one side); the centring below, whose reach the
+        # radius sets, then finds both edges.
         q, sizes = resample_polylines([pts for pts, _ in cands], 1.0)
         xy = np.clip(np.round(q).astype(int), 0, [w - 1, h - 1])
-        dt_r = cv2.dilate(dt, np.ones((5, 5), np.uint8)) if half else dt
         radii = [float(np.median(v)) for v in np.split(dt_r[xy[:, 1], xy[:, 0]], np.cumsum(sizes)[:-1])]
     for (pts, s_arc), r in zip(cands, radii):
         if time.perf_counter() > deadline:
@@ -815,8 +816,9 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         if _border_share(out, w, h, p.border_margin_px) > p.max_border_share:
             continue  # runs along the frame: an edge or vignetting, not a cable
         instances.append(CableInstance(points=out, radius_px=r, tck=tck, length_px=length))
-    if use_rgb and p.min_contrast_support > 0 and instances:
-        # Differs from the surface on at most one side: an edge, a seam or a shadow, not a cable.
+    if use_rgb and instances and (p.min_contrast_support > 0 or p.seam_max_alike > 0):
+        # Differs from the surface on at most one side: an edge, a seam or a shadow, not a cable. Either check
+        # can be off on its own (its parameter 0).
         support, alike = contrast_support(instances, rgb, p.min_contrast)
         instances = [inst for inst, sup, same in zip(instances, support, alike) if sup >= p.min_contrast_support
                      and not (same < p.seam_max_alike and inst.length_px >= p.seam_min_length_px
@@ -926,8 +928,12 @@ def _empty_length(a: np.ndarray, b: np.ndarray, dt: np.ndarray) -> float:
     return dist * float(np.count_nonzero(dt[xy[:, 1], xy[:, 0]] <= 0)) / n
 
 
-def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, p: DloParams, deadline: float) -> list[np.ndarray]:
-    """Join free ends of different paths that face each other across a small gap (greedy, cheapest first)."""
+def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, dt_r: np.ndarray, p: DloParams,
+                 deadline: float) -> list[np.ndarray]:
+    """Join free ends of different paths that face each other across a small gap (greedy, cheapest first).
+
+    dt: the mask's distance transform (where it is 0 the gap is empty); dt_r: the one the radii are read from.
+    """
     if len(polylines) < 2:
         return polylines
     cos_max = np.cos(np.radians(p.gap_max_angle_deg))
@@ -938,7 +944,7 @@ def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, p: DloParams, dead
         rs = []
         for li in lis:
             xy = np.clip(np.round(lines[li]).astype(int), 0, [w - 1, h - 1])
-            rs.append(float(np.median(dt[xy[:, 1], xy[:, 0]])))
+            rs.append(float(np.median(dt_r[xy[:, 1], xy[:, 0]])))
         r2 = np.repeat(rs, 2)
         dirs = _end_directions([lines[li] for li in lis for _ in (0, 1)], [True, False] * len(lis), skip=r2,
                                window=np.maximum(8.0, 4 * r2))

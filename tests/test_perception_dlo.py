@@ -219,6 +219,7 @@ def test_a_dark_seam_between_two_surfaces_is_not_a_cable_a_straight_cable_on_one
     assert r.ok and len(r.instances) == 1
     assert abs(float(np.median(r.instances[0].points[:, 1])) - 150) < 2
     assert len(extract_instances(m, rgb, DloParams(seam_max_alike=0.0)).instances) == 2  # the check off
+    assert len(extract_instances(m, rgb, DloParams(min_contrast_support=0.0)).instances) == 1  # on by itself
 
 def test_perceive_dlo_reports_the_mask_of_the_accepted_cables():
     from perception.dlo import perceive_dlo
@@ -354,3 +355,15 @@ def test_a_band_an_odd_number_of_pixels_wide_is_centred(thickness):
         assert np.abs(mid[:, across] - 150).max() < 0.2
         width = np.count_nonzero(m[:, 300] if horizontal else m[240])
         assert inst.radius_px >= width / 2
+
+
+def test_a_gap_in_an_odd_width_band_is_measured_against_its_true_radius():
+    # A band 7 px wide (skeletonised at half resolution) with a 20 px gap: bridged within 5 radii + 6 px of its
+    # true radius. The distance transform at the off-centre skeleton reads 1.5 px short, and against that
+    # reading not even a 14 px gap was bridged in such a band.
+    m = np.zeros((480, 640), np.uint8)
+    cv2.line(m, (60, 240), (300, 240), 255, 6)
+    cv2.line(m, (320, 240), (580, 240), 255, 6)
+    assert np.count_nonzero(m[:, 200]) == 7
+    r = extract_instances(m)
+    assert r.ok and len(r.instances) == 1 and r.instances[0].length_px > 500
