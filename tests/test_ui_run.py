@@ -30,7 +30,8 @@ def app(tmp_path, factory):
                       cell_factory=factory, realtime=True)
 
 
-async def start_from_recipes_screen(pilot, app, name: str, trials: str = "1", realtime: bool = True) -> None:
+async def start_from_recipes_screen(pilot, app, name: str, trials: str = "1", realtime: bool = True,
+                                    params: str = "") -> None:
     if app.screen is not app.get_screen("recipes"):
         await pilot.press("1")
     table = app.screen.query_one("#recipe-table", DataTable)
@@ -41,6 +42,7 @@ async def start_from_recipes_screen(pilot, app, name: str, trials: str = "1", re
     app.screen.query_one("#trials").value = ""
     await pilot.click("#trials")
     await pilot.press(*trials)
+    app.screen.query_one("#params").value = params
     box = app.screen.query_one("#realtime")
     if box.value != realtime:
         await pilot.click("#realtime")
@@ -243,3 +245,32 @@ async def test_the_status_timer_survives_a_screen_whose_children_are_gone(app):
         await run.query_one("#run-status").remove()
         run.refresh_status()  # nothing to draw on, and no error
         assert not run.query("#run-status")
+
+
+@pytest.mark.asyncio
+async def test_params_typed_on_the_recipes_screen_replace_the_recipes_own(app):
+    async with app.run_test(size=(120, 40)) as pilot:
+        await start_from_recipes_screen(pilot, app, "tiny", params="creep = 0.05", realtime=False)
+        assert app.screen is app.get_screen("recipes")  # "creep = 0.05" is three words, not NAME=VALUE
+        assert any("'creep'" in n.message and "NAME=VALUE" in n.message for n in app._notifications)
+        await start_from_recipes_screen(pilot, app, "tiny", params="nope=1", realtime=False)
+        assert app.screen is app.get_screen("recipes")  # the recipe has no parameter 'nope'
+        assert any("nope" in n.message for n in app._notifications)
+
+        await start_from_recipes_screen(pilot, app, "tiny", params="creep=0.05", realtime=False)
+        assert app.screen is app.get_screen("run") and app.live.recipe.params == {"creep": 0.05}
+        await wait_for(pilot, lambda: app.live.finished, what="the tiny run")
+        [ended] = app.live.ended
+        creep = [a for a in run_detail(app.reader, ended["run_id"])["attempts"] if a["node_path"] == "tiny/creep"]
+        assert creep[0]["params"]["speed"] == 0.05  # the recipe's own is 0.01
+
+        await pilot.press("1")
+        await pilot.pause()
+        box = app.screen.query_one("#params")
+        assert box.value == "creep=0.05" and "creep=0.01" in box.placeholder  # kept for the same recipe
+        app.screen.query_one("#recipe-table", DataTable).move_cursor(row=select_recipe(app, "quick"))
+        await pilot.pause()
+        assert box.value == "" and box.placeholder == "this recipe has no parameters"
+        app.screen.query_one("#recipe-table", DataTable).move_cursor(row=select_recipe(app, "tiny"))
+        await pilot.pause()
+        assert box.value == "creep=0.05"

@@ -193,7 +193,8 @@ class CellApp(App):
 
     # --- starting a batch ----------------------------------------------------------------------
     def on_start_requested(self, message: StartRequested) -> None:
-        self.start(message.path, trials=message.trials, seed=message.seed, realtime=message.realtime)
+        self.start(message.path, trials=message.trials, seed=message.seed, realtime=message.realtime,
+                   overrides=message.overrides)
 
     def start(self, path: Path, *, trials: int | None = None, seed: int = 0, realtime: bool | None = None,
               overrides: dict[str, Any] | None = None) -> bool:

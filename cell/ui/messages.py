@@ -69,14 +69,17 @@ class CellStateChanged(Message):
 
 
 class StartRequested(Message):
-    """The recipes screen asks the app to run ``path`` for ``trials`` trials with batch ``seed``."""
+    """The recipes screen asks the app to run ``path`` for ``trials`` trials with batch ``seed``, its parameters
+    replaced by ``overrides``."""
 
-    def __init__(self, path: Path, trials: int | None, seed: int, realtime: bool) -> None:
+    def __init__(self, path: Path, trials: int | None, seed: int, realtime: bool,
+                 overrides: dict[str, Any] | None = None) -> None:
         super().__init__()
         self.path = path
         self.trials = trials
         self.seed = seed
         self.realtime = realtime
+        self.overrides = overrides or {}
 
 
 class LabelSaved(Message):

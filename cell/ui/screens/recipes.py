@@ -50,6 +50,21 @@ def scan_recipes(folder: Path) -> list[RecipeEntry]:
     return entries
 
 
+def parse_param_text(text: str) -> dict[str, Any]:
+    """The params box: ``grasp_distance=0.04 mode="two words"`` → overrides, as ``cell run -p`` takes them one by
+    one (shell-like quoting; raises RecipeError naming the bad item)."""
+    import shlex
+
+    from cell.errors import RecipeError
+    from cell.recipes import parse_param_overrides
+
+    try:
+        items = shlex.split(text)
+    except ValueError as e:
+        raise RecipeError([f"params {text!r}: {e} (close the quote)"]) from None
+    return parse_param_overrides(items)
+
+
 class RecipesScreen(Screen):
     """Pick a recipe, set trials and seed, start it."""
 
@@ -62,6 +77,7 @@ class RecipesScreen(Screen):
         super().__init__()
         self.entries: list[RecipeEntry] = []
         self.selected: RecipeEntry | None = None
+        self.param_texts: dict[Path, str] = {}  # the params box's text per recipe file
 
     def compose(self) -> ComposeResult:
         yield TitleBar("Recipes")
@@ -74,6 +90,9 @@ class RecipesScreen(Screen):
                     yield Static(id="recipe-title")
                     yield Static(id="recipe-tree")
                     yield Static(id="recipe-params")
+                with Horizontal(id="params-row"):
+                    yield Label("params")
+                    yield Input(id="params", placeholder="name=value …")
                 with Horizontal(id="start-row"):
                     yield Label("trials")
                     yield Input(id="trials", type="integer", placeholder="n", restrict=r"[0-9]*")
@@ -128,7 +147,12 @@ class RecipesScreen(Screen):
         from cell.runner import build_recipe_tree
         from skills.builder import render_text
 
-        self.selected = entry
+        previous, self.selected = self.selected, entry
+        box = self.query_one("#params", Input)
+        if previous is None or previous.path != entry.path:  # each recipe keeps what was typed for it
+            if previous is not None:
+                self.param_texts[previous.path] = box.value
+            box.value = self.param_texts.get(entry.path, "")
         title = self.query_one("#recipe-title", Static)
         tree = self.query_one("#recipe-tree", Static)
         params = self.query_one("#recipe-params", Static)
@@ -136,6 +160,7 @@ class RecipesScreen(Screen):
             title.update(Text.assemble((entry.name, "bold red"), f"  {entry.path}"))
             tree.update(Text(entry.error or "", style="red"))
             params.update("")
+            box.placeholder = ""
             return
         r = entry.recipe
         title.update(Text.assemble((r.name, "bold"), ("  " + r.description, "italic"), "\n",
@@ -154,6 +179,8 @@ class RecipesScreen(Screen):
         params.update(lines)
         trials = self.query_one("#trials", Input)
         trials.placeholder = str(r.trials)
+        box.placeholder = (" ".join(f"{k}={v!r}" for k, v in r.params.items()) + "  (empty: the recipe's own)"
+                           if r.params else "this recipe has no parameters")
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
         if event.data_table.id != "recipe-table" or event.row_key is None or event.row_key.value is None:
@@ -198,5 +225,12 @@ class RecipesScreen(Screen):
         if trials is not None and trials < 1:
             self.notify("trials: at least 1", severity="error")
             return
+        try:
+            overrides = parse_param_text(self.query_one("#params", Input).value)
+        except CellError as e:
+            from cell.ui.app import error_text
+
+            self.notify(error_text(e), title="params", severity="error", timeout=10)
+            return
         realtime = self.query_one("#realtime", Checkbox).value
-        self.post_message(StartRequested(entry.path, trials, seed, realtime))
+        self.post_message(StartRequested(entry.path, trials, seed, realtime, overrides))
