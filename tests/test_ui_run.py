@@ -274,3 +274,31 @@ async def test_params_typed_on_the_recipes_screen_replace_the_recipes_own(app):
         app.screen.query_one("#recipe-table", DataTable).move_cursor(row=select_recipe(app, "tiny"))
         await pilot.pause()
         assert box.value == "creep=0.05"
+
+
+@pytest.mark.asyncio
+async def test_a_skills_overlay_is_a_view_in_the_preview_beside_the_cameras(tmp_path, factory):
+    (tmp_path / "recipes").mkdir()
+    (tmp_path / "recipes" / "scan.yaml").write_text("""\
+name: scan
+cell: sim
+tree:
+  skill: scan_cable
+  with: {views: 3}
+""")
+    app = create_app(db=tmp_path / "cell.db", recipes_dir=tmp_path / "recipes", cell_factory=factory, realtime=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        assert app.start(tmp_path / "recipes" / "scan.yaml")
+        await wait_for(pilot, lambda: app.live.finished, what="the scan", timeout=120)
+        overlay = app.live.frames.get("scan_cable")
+        assert overlay is not None and overlay.endswith("scan.png")  # saved whether or not the scan succeeded
+        preview = app.get_screen("run").query_one(CameraPreview)
+        cameras = list(factory.cells[0].config.cameras)
+        assert preview.cameras[:len(cameras)] == cameras and preview.cameras[-1] == "scan_cable"
+        while preview.camera != "scan_cable":
+            await pilot.press("c")
+        await pilot.pause()
+        drawn = preview.render().plain
+        assert drawn.startswith("view scan_cable") and "scan.png" in drawn.splitlines()[0] and "▀" in drawn
+        await pilot.press("c")
+        assert preview.camera == cameras[0] and preview.render().plain.startswith("camera ")

@@ -110,7 +110,7 @@ class LiveRun:
     wall_ended: float | None = None
     finished: bool = False
     error: str | None = None
-    frames: dict[str, str] = field(default_factory=dict)  # camera → newest rgb artifact path
+    frames: dict[str, str] = field(default_factory=dict)  # camera (or view) → newest image artifact path
 
     @property
     def elapsed_s(self) -> float:
@@ -124,6 +124,11 @@ class LiveRun:
             if row.is_skill and self.statuses.get(row.path) == "RUNNING":
                 found = (row.path, self.feedback.get(row.path, ""))
         return found
+
+
+#: artifact kinds that skills draw for people (scan_cable's and correct_tip's overlays, pull_test's force plot);
+#: the preview shows each skill's newest one as a view beside the cameras
+VIEW_ARTIFACTS = ("overlay", "force_plot")
 
 
 def camera_of(measurements: dict[str, Any], path: str, cameras: list[str]) -> str | None:
@@ -333,6 +338,8 @@ class CellApp(App):
                 cam = camera_of(row.measurements, path, live.cameras)
                 if cam is not None:
                     new_frames[cam] = path
+            elif kind in VIEW_ARTIFACTS:
+                new_frames[row.skill] = path  # a view after the cameras: what the skill saw or measured
         live.frames.update(new_frames)
         if (screen := self._run_screen()) is not None:
             screen.attempt_finished(live, row, new_frames)

@@ -47,13 +47,15 @@ def half_block_text(rgb: np.ndarray, cols: int, rows: int) -> Text:
 
 
 class CameraPreview(Widget):
-    """Preview of the latest frame of one of the cell's cameras; `cycle_camera` chooses the next one."""
+    """Preview of the latest frame of one of the cell's cameras, or of an image a skill drew (a perception
+    overlay, the pull-test plot: a "view", named after its skill); `cycle_camera` chooses the next one."""
 
     DEFAULT_CSS = "CameraPreview { height: 1fr; text-wrap: nowrap; text-overflow: clip; }"
 
     def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
         super().__init__(id=id, classes=classes)
-        self.cameras: list[str] = []
+        self.cameras: list[str] = []  # what `c` cycles through: the cell's cameras, then the views seen so far
+        self.cell_cameras: set[str] = set()
         self.camera: str | None = None
         self.latest: dict[str, Path] = {}  # camera name → newest RGB artifact
         self.note: str = ""  # why no image is drawn ("" when one is)
@@ -62,13 +64,14 @@ class CameraPreview(Widget):
 
     def set_cameras(self, names: list[str]) -> None:
         self.cameras = list(names)
+        self.cell_cameras = set(names)
         if self.camera not in self.cameras:
             self.camera = self.cameras[0] if self.cameras else None
         self.latest = {k: v for k, v in self.latest.items() if k in self.cameras}
         self.refresh()
 
     def set_frame(self, camera: str, path: str | Path) -> None:
-        """A new frame of ``camera`` was saved at ``path``."""
+        """A new frame of ``camera`` (or a new image of a view) was saved at ``path``."""
         if camera not in self.cameras:
             self.cameras.append(camera)
         if self.camera is None or self.camera not in self.latest:
@@ -108,7 +111,8 @@ class CameraPreview(Widget):
     def render(self) -> Text:
         cols, rows = self.content_size.width, self.content_size.height - 1  # first line: the caption
         caption = Text(no_wrap=True, overflow="crop")
-        caption.append("camera ", style="grey50")
+        caption.append("camera " if self.camera is None or self.camera in self.cell_cameras else "view ",
+                       style="grey50")
         caption.append(self.camera or "-", style="bold")
         if len(self.cameras) > 1:
             caption.append(f"  ({self.cameras.index(self.camera) + 1}/{len(self.cameras)}, c: next)", style="grey50")
