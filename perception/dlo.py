@@ -321,15 +321,19 @@ def _best_pairing(cost: np.ndarray, unpaired: float, max_cost: float, deadline: 
     return pairs
 
 
-def _extend_to_mask_edge(p: np.ndarray, d: np.ndarray, m: np.ndarray, max_len: float) -> np.ndarray:
-    """March from p along unit d in 0.5 px steps while inside mask m (up to max_len px); the last inside point."""
+def _extend_to_mask_edges(p: np.ndarray, d: np.ndarray, m: np.ndarray, max_len: np.ndarray) -> np.ndarray:
+    """From each point p[i] (k×2) march along unit d[i] in 0.5 px steps while inside mask m, up to max_len[i]
+    px; the last inside point of each (p[i] itself when the first step is outside). All ends at once."""
     h, w = m.shape
-    q = p + d * np.arange(0.5, max_len + 0.5, 0.5)[:, None]
-    xi, yi = np.rint(q[:, 0]).astype(np.int64), np.rint(q[:, 1]).astype(np.int64)
-    inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    n_steps = np.ceil(2.0 * np.asarray(max_len, np.float64) - 1e-9).astype(np.int64)  # steps 0.5 … max_len
+    steps = np.arange(1, max(1, int(n_steps.max(initial=1))) + 1) * 0.5
+    q = p[:, None, :] + d[:, None, :] * steps[None, :, None]
+    xi, yi = np.rint(q[..., 0]).astype(np.int64), np.rint(q[..., 1]).astype(np.int64)
+    inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h) & (np.arange(len(steps))[None] < n_steps[:, None])
     inside[inside] = m[yi[inside], xi[inside]]
-    n_in = int(np.argmin(inside)) if not inside.all() else len(inside)  # steps before the first outside one
-    return q[n_in - 1] if n_in > 0 else p
+    n_in = np.where(inside.all(axis=1), inside.shape[1], np.argmin(inside, axis=1))  # steps before the first out
+    k = np.arange(len(p))
+    return np.where((n_in > 0)[:, None], q[k, np.maximum(n_in - 1, 0)], p)
 
 
 def centre_on_mask(points: np.ndarray, tangents: np.ndarray, m: np.ndarray, radius: float | np.ndarray,
@@ -798,13 +802,14 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         radii = np.array([r for _, r in paths_r])
         dirs = _end_directions([pts for pts, _ in paths_r for _ in (0, 1)], [True, False] * len(paths_r), skip=0.0,
                                window=np.repeat(np.maximum(8.0, 4 * radii), 2))
+        ends = np.array([e for pts, _ in paths_r for e in (pts[0], pts[-1])])
+        tips = _extend_to_mask_edges(ends, np.asarray(dirs), m, np.repeat(4 * radii + 3, 2))
+        grown = np.linalg.norm(tips - ends, axis=1) > 0.25
         for i, (pts, r) in enumerate(paths_r):
-            for at_start, d in ((True, dirs[2 * i]), (False, dirs[2 * i + 1])):
-                end = pts[0] if at_start else pts[-1]
-                tip = _extend_to_mask_edge(end, d, m, max_len=4 * r + 3)
-                if np.linalg.norm(tip - end) > 0.25:
-                    pts = np.concatenate([tip[None], pts]) if at_start else np.concatenate([pts, tip[None]])
-            paths_r[i] = (pts, r)
+            head = [tips[2 * i][None]] if grown[2 * i] else []
+            tail = [tips[2 * i + 1][None]] if grown[2 * i + 1] else []
+            if head or tail:
+                paths_r[i] = (np.concatenate(head + [pts] + tail), r)
     if p.subpixel:
         paths_r = _centre_paths(paths_r, m.astype(np.float32))
     # A spline each; what is too short or runs along the frame is dropped.
