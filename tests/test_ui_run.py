@@ -9,7 +9,9 @@ import pytest
 from textual.widgets import DataTable, Static
 
 from cell.store.queries import run_detail
+from cell.runner import TrialStarted
 from cell.ui.app import create_app
+from cell.ui.messages import TrialStartedMessage
 from cell.ui.widgets import CameraPreview, EventLog, LiveTree
 from ui_support import SimFactory, select_recipe, wait_for, write_recipes
 
@@ -302,3 +304,17 @@ tree:
         assert drawn.startswith("view scan_cable") and "scan.png" in drawn.splitlines()[0] and "▀" in drawn
         await pilot.press("c")
         assert preview.camera == cameras[0] and preview.render().plain.startswith("camera ")
+
+
+@pytest.mark.asyncio
+async def test_runner_events_after_the_run_screen_lost_its_widgets_are_kept_not_drawn(app):
+    # At exit the screen's widgets go first; an event the worker posts in between must not crash the app.
+    async with app.run_test(size=(120, 40)) as pilot:
+        assert app.start(app.recipes_dir / "quick.yaml", realtime=False)
+        await wait_for(pilot, lambda: app.live.finished, what="the quick run")
+        run = app.get_screen("run")
+        assert app._run_screen() is run
+        await run.query_one("#event-log").remove()
+        app.post_message(TrialStartedMessage(app.live.token, TrialStarted("b", 99, 1, 2, 5, "quick")))
+        await pilot.pause()
+        assert app.live.run_id == 99 and app.live.log[-1][1].startswith("trial 2/2 started: run 99")  # kept
