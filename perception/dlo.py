@@ -31,7 +31,7 @@ Never raises on a mask: bad input, an empty or a flooded mask, or an overrun of 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import cv2
@@ -75,6 +75,10 @@ class DloParams:
     seam_max_rms_px: float = 1.0
     seam_max_alike: float = 0.1  # (0 = no seam check)
     time_budget_ms: float = 500.0  # hard limit; past it, the result is a failure with a reason
+    # The lengths min_length_px, seam_min_length_px and knot_spacing_px are for an image whose longer side is
+    # this many px (a 640×480 camera); on other sizes they scale with that side, so that the same view at
+    # another resolution gives the same cables (0 = use them as they are).
+    reference_side_px: float = 640.0
 
 
 class _Timeout(Exception):
@@ -539,6 +543,10 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
         return DloResult.failure(reason)
     m = _as_bool(mask)
     h, w = m.shape
+    if p.reference_side_px > 0 and max(h, w) != p.reference_side_px:
+        k = max(h, w) / p.reference_side_px
+        p = replace(p, min_length_px=p.min_length_px * k, seam_min_length_px=p.seam_min_length_px * k,
+                    knot_spacing_px=p.knot_spacing_px * k)
     frac = np.count_nonzero(m) / m.size
     if frac == 0.0:
         return DloResult.failure("no cable in the image (the mask is empty)")

@@ -367,3 +367,14 @@ def test_a_gap_in_an_odd_width_band_is_measured_against_its_true_radius():
     assert np.count_nonzero(m[:, 200]) == 7
     r = extract_instances(m)
     assert r.ok and len(r.instances) == 1 and r.instances[0].length_px > 500
+
+
+def test_the_length_thresholds_scale_with_the_image():
+    # The same view at twice the resolution: a 100 px stub there is the 50 px stub of a 640×480 image, too
+    # short to be a cable in both (the minimum, 60 px at 640, is 120 px at 1280).
+    m = np.zeros((960, 1280), np.uint8)
+    cv2.line(m, (100, 300), (1100, 300), 255, 10)  # a cable
+    cv2.line(m, (300, 700), (400, 700), 255, 10)  # a stub
+    assert len(extract_instances(m).instances) == 1
+    assert len(extract_instances(cv2.resize(m, (640, 480), interpolation=cv2.INTER_AREA)).instances) == 1
+    assert len(extract_instances(m, params=DloParams(reference_side_px=0)).instances) == 2  # lengths as given
