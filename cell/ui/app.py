@@ -290,10 +290,9 @@ class CellApp(App):
         return live if live is not None and live.token == message.token else None
 
     def _run_screen(self):
-        """The run screen when it can be drawn on: composed, and not being torn down (at exit its widgets are
-        removed before the screen, while the worker may still post an event or two)."""
+        """The run screen when it can be drawn on (`RunScreen.drawable`), else None."""
         screen = self.get_screen("run")
-        return screen if screen.ready and screen.query("#event-log") else None
+        return screen if screen.drawable else None
 
     def on_trial_started_message(self, message: TrialStartedMessage) -> None:
         live = self._current(message)

@@ -71,6 +71,14 @@ class RunScreen(Screen):
         yield Footer(compact=True)
 
     ready = False  # composed and mounted (``is_mounted`` only turns True after on_mount)
+    #: the widgets the screen draws on
+    PANES = ("#run-status", "#live-tree", "#run-attempts", "#preview", "#event-log")
+
+    @property
+    def drawable(self) -> bool:
+        """Mounted and whole. At exit the app removes a screen's widgets before the screen itself; a tick of the
+        status timer or a runner event that comes in between has nothing to draw on."""
+        return self.ready and all(self.query(pane) for pane in self.PANES)
 
     def on_mount(self) -> None:
         self.ready = True
@@ -85,7 +93,7 @@ class RunScreen(Screen):
     # --- drawing from the model ------------------------------------------------------------------
     def show_live(self, live) -> None:
         """Redraw everything from ``live`` (a new batch, or the screen shown for the first time)."""
-        if not self.ready:
+        if not self.drawable:
             return
         tree = self.query_one(LiveTree)
         tree.show(live.rows)
@@ -108,6 +116,8 @@ class RunScreen(Screen):
 
     def refresh_status(self) -> None:
         """The status lines: recipe, trial k/N, run, cell state, elapsed wall time, cell time, running skill."""
+        if not self.drawable:
+            return
         live = self.app.live
         state = self.app.lifecycle.state
         text = Text(no_wrap=True, overflow="ellipsis")
@@ -115,7 +125,7 @@ class RunScreen(Screen):
             text.append("no run yet: pick a recipe (1) and start it (g)", style="italic")
             text.append("\ncell ")
             text.append(f" {state} ", style=STATE_STYLE.get(state, "bold"))
-            self._set_status(text)
+            self.query_one(StatusLines).set(text)
             return
         text.append(live.recipe.name, style="bold")
         text.append(f"  trial {min(live.trial + 1, live.trials)}/{live.trials}")
@@ -151,13 +161,7 @@ class RunScreen(Screen):
                 text.append(path.split("/")[-1], style="bold yellow")
                 if feedback:
                     text.append(f" — {feedback}", style="italic cyan")
-        self._set_status(text)
-
-    def _set_status(self, text: Text) -> None:
-        # The half-second timer can fire while the app tears the screen down and its children are already
-        # gone: then there is nothing to draw on.
-        for lines in self.query(StatusLines):
-            lines.set(text)
+        self.query_one(StatusLines).set(text)
 
     def _add_attempt(self, row) -> None:
         table = self.query_one("#run-attempts", DataTable)
