@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
 
 from perception.dlo import point_to_polyline, resample_polyline
 
@@ -25,6 +26,20 @@ def mask_iou(pred: np.ndarray, gt: np.ndarray) -> tuple[int, int]:
     """(intersection, union) pixel counts, so that IoU can be pooled over a set."""
     p, g = pred > 0, gt > 0
     return int((p & g).sum()), int((p | g).sum())
+
+
+def _share_within(points: np.ndarray, line: np.ndarray, tree: cKDTree, tol_px: float) -> float:
+    """Share of `points` within `tol_px` of the polyline `line` (vertices ≤ 1 px apart, `tree` over them).
+
+    Exact, and fast: a point's distance d to the polyline and d_v to its nearest vertex obey
+    d ≤ d_v ≤ √(d² + 0.25), so only points with tol < d_v ≤ √(tol² + 0.25) need the segment-wise distance.
+    """
+    d_v, _ = tree.query(points, distance_upper_bound=np.sqrt(tol_px**2 + 0.25) + 1e-9)
+    inside = d_v <= tol_px
+    unsure = ~inside & np.isfinite(d_v)
+    if unsure.any():
+        inside[unsure] = point_to_polyline(points[unsure], line)[0] <= tol_px
+    return float(inside.mean())
 
 
 @dataclass
@@ -49,12 +64,11 @@ def score_instances(pred: list[np.ndarray], gt: list[np.ndarray], tol_px: float 
         return score
     cov = np.zeros((len(P), len(G)))
     prec = np.zeros((len(P), len(G)))
+    trees_p, trees_g = [cKDTree(p) for p in P], [cKDTree(g) for g in G]
     for i, p in enumerate(P):
         for j, g in enumerate(G):
-            d_pg, _ = point_to_polyline(p, g)
-            d_gp, _ = point_to_polyline(g, p)
-            prec[i, j] = float((d_pg <= tol_px).mean())
-            cov[i, j] = float((d_gp <= tol_px).mean())
+            prec[i, j] = _share_within(p, g, trees_g[j], tol_px)
+            cov[i, j] = _share_within(g, p, trees_p[i], tol_px)
     f = 2 * cov * prec / np.maximum(cov + prec, 1e-12)
     rows, cols = linear_sum_assignment(1 - f)
     for i, j in zip(rows, cols):
