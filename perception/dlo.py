@@ -543,6 +543,8 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
         return DloResult.failure(reason)
     m = _as_bool(mask)
     h, w = m.shape
+    if p.reference_side_px > 0 and max(h, w) > p.reference_side_px:
+        return _extract_downscaled(m, rgb, p, t0)
     if p.reference_side_px > 0 and max(h, w) != p.reference_side_px:
         k = max(h, w) / p.reference_side_px
         p = replace(p, min_length_px=p.min_length_px * k, seam_min_length_px=p.seam_min_length_px * k,
@@ -559,6 +561,34 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
     ms = (time.perf_counter() - t0) * 1e3
     result.elapsed_ms = {"instances": ms}
     return result
+
+
+def _extract_downscaled(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, t0: float) -> DloResult:
+    """`extract_instances` of a mask larger than the reference view: run at the reference size (area-averaged,
+    so a cable keeps its centre), the instances mapped back to the mask's pixels. Every px constant of the
+    stage (spur and gap allowances, the centring window, the shadow of a crossing) then means what it means on
+    a 640×480 view, and a 12-Mpx photo costs what a VGA one does."""
+    h, w = m.shape
+    s = p.reference_side_px / max(h, w)
+    sw, sh = max(8, int(round(w * s))), max(8, int(round(h * s)))
+    small = cv2.resize(m.astype(np.uint8) * np.uint8(255), (sw, sh), interpolation=cv2.INTER_AREA) > 127
+    rgb_small = None
+    if rgb is not None and rgb.shape[:2] == (h, w):
+        rgb_small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA)
+    res = extract_instances(small, rgb_small, replace(p, time_budget_ms=max(
+        1.0, p.time_budget_ms - (time.perf_counter() - t0) * 1e3)))
+    fx, fy = w / sw, h / sh
+    scale = np.array([fx, fy])
+    offset = scale / 2.0 - 0.5  # pixel centres: x_full + 0.5 = (x_small + 0.5)·fx
+    for inst in res.instances:
+        inst.points = inst.points * scale + offset
+        inst.radius_px *= (fx + fy) / 2.0
+        inst.length_px *= (fx + fy) / 2.0
+        if inst.tck is not None:  # B-spline coefficients map affinely with the curve (partition of unity)
+            t, (cx, cy), k = inst.tck
+            inst.tck = (t, [np.asarray(cx) * fx + offset[0], np.asarray(cy) * fy + offset[1]], k)
+    res.elapsed_ms = {"instances": (time.perf_counter() - t0) * 1e3}
+    return res
 
 
 def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: float) -> DloResult:

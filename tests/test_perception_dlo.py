@@ -378,3 +378,34 @@ def test_the_length_thresholds_scale_with_the_image():
     assert len(extract_instances(m).instances) == 1
     assert len(extract_instances(cv2.resize(m, (640, 480), interpolation=cv2.INTER_AREA)).instances) == 1
     assert len(extract_instances(m, params=DloParams(reference_side_px=0)).instances) == 2  # lengths as given
+
+
+def test_a_mask_larger_than_the_reference_view_is_read_at_that_size_and_mapped_back():
+    # Two crossing cables drawn on a 1920×1440 mask (a 640×480 view at 3×, 27 px wide) with pin holes 6 px
+    # across (2 px in the reference view, where they are filled). The stage works at 640×480 and reports
+    # points, radius, length and spline in the big mask's px, centred on the true curves to the reference view's
+    # precision (1 px there, 3 px here). Read at full size, the same holes cut the cables into four pieces.
+    s = 3.0
+    curves = [(_curve(k) + 0.5) * s - 0.5 for k in ("diag1", "s")]
+    m = _draw(curves, width=9 * s, shape=(1440, 1920))
+    rng = np.random.default_rng(1)
+    for c in curves:
+        for x, y in np.round(c[::25] + rng.normal(0, 5, (len(c[::25]), 2))).astype(int):
+            m[y - 3:y + 3, x - 3:x + 3] = 0
+    res = extract_instances(m)
+    assert res.ok and len(res.instances) == 2
+    for inst in res.instances:
+        err = min(_dist_to_curve(inst.points, c).mean() for c in curves)
+        assert err < 1.0 * s
+        assert inst.radius_px == pytest.approx(4.5 * s, abs=1.0 * s)
+        assert inst.length_px == pytest.approx(np.linalg.norm(np.diff(inst.points, axis=0), axis=1).sum(), rel=0.02)
+        assert np.abs(inst.sample(np.linspace(0, 1, len(inst.points))) - inst.points).max() < 0.5 * s
+    ends = np.concatenate([i.endpoints for i in res.instances])
+    true_ends = np.concatenate([c[[0, -1]] for c in curves])
+    assert _dist_to_curve(true_ends, ends).max() < 3.0 * s
+    # The reference view itself gives the same cables, a third the size.
+    small = extract_instances(_draw([_curve(k) for k in ("diag1", "s")]))
+    assert sorted(i.length_px for i in small.instances) == pytest.approx(
+        sorted(i.length_px / s for i in res.instances), rel=0.01)
+    full_size = DloParams(reference_side_px=0, min_length_px=60 * s, seam_min_length_px=160 * s, knot_spacing_px=12 * s)
+    assert len(extract_instances(m, params=full_size).instances) > 2
