@@ -107,10 +107,15 @@ def shadow_like(rgb: np.ndarray, background: np.ndarray, max_residual: float,
 
 
 def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_contrast: float = 12.0,
-                      min_area_px: int = 60, shadow_residual: float = 0.05) -> SegmentationResult:
+                      min_area_px: int = 60, shadow_residual: float = 0.05,
+                      reference_side_px: float = 640.0) -> SegmentationResult:
     """Cables as thin structures that differ in colour from the local background (plain-ish backgrounds).
 
-    max_cable_width_px: widest cable expected (full-resolution px); sets the background filter size.
+    max_cable_width_px: widest cable expected (px); sets the background filter size (3× it: a median that
+    still sees mostly background beside a wide cable running diagonally). It and `min_area_px` are px of a
+    view whose longer side is `reference_side_px` (a 640×480 camera); on a bigger image they scale up with
+    that side, so that the same view at a higher resolution gives the same mask. A smaller image keeps them
+    as they are: it is as likely a crop as a coarser view, and a width limit set too wide costs little.
     min_contrast: the least Lab distance (ΔE-like units) counted as foreground.
     shadow_residual: pixels that are the background in shadow within this residual are not foreground
     (`shadow_like`; 0 keeps them). Cables cast soft shadows beside themselves, which would widen the mask
@@ -122,8 +127,11 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
         return SegmentationResult.failure(reason, "classical")
     h, w = rgb.shape[:2]
     scale = min(1.0, 320.0 / max(h, w))
+    if reference_side_px > 0 and max(h, w) > reference_side_px:  # the sizes, in this image's px
+        max_cable_width_px *= max(h, w) / reference_side_px
+        min_area_px *= (max(h, w) / reference_side_px) ** 2
     small = cv2.resize(rgb, (max(16, int(w * scale)), max(16, int(h * scale))), interpolation=cv2.INTER_AREA)
-    k = int(max_cable_width_px * scale * 2) | 1
+    k = int(max_cable_width_px * scale * 3) | 1
     k = max(5, k)
     lab8 = cv2.cvtColor(small, cv2.COLOR_RGB2LAB)
     bg8 = np.stack([cv2.medianBlur(np.ascontiguousarray(lab8[..., c]), k) for c in range(3)], axis=-1)
@@ -211,7 +219,8 @@ class LearnedSegmenter:
         # above `threshold`. A thin or pale cable's probability sags below 0.5 along stretches (beside a crossing,
         # under a highlight) and one threshold cuts it into pieces.
         bh, bw = base.shape
-        min_area = max(1, int(round(self.min_area_px * bw * bh / (w * h))))
+        # min_area_px is px of a 640-px view: the same share of any photo's frame, at the working resolution.
+        min_area = max(1, int(round(self.min_area_px * (max(bw, bh) / 640.0) ** 2)))
         # One labelling does both: a component is kept when it reaches `threshold` and is no speck.
         weak = (base > self.low_threshold).astype(np.uint8)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(weak, connectivity=8)

@@ -181,3 +181,16 @@ def test_hysteresis_keeps_a_faint_stretch_of_a_cable_and_drops_a_faint_line_on_i
     assert n_hys - 1 == 1  # one cable
     assert hysteresis.mask[122, 320] == 255  # the pale stretch (row 61, column 160 at the working scale)
     assert not hysteresis.mask[290:320].any()  # the faint line alone is not foreground
+
+
+def test_the_classical_segmenter_sees_the_same_view_at_any_resolution():
+    # The plain-background scene as a 640×480 view and at 1920×1440: the cable is 14 px and then 42 px wide,
+    # and at the bigger size wider than the 24 px limit taken as it stands (the scene would lose its cable);
+    # the sizes are px of a 640-px view and scale up with a bigger image, so both give the same mask.
+    rgb, gt = _scene(width=7)
+    views = {side: cv2.resize(rgb, (side, side * 3 // 4), interpolation=cv2.INTER_CUBIC) for side in (640, 1920)}
+    for side, view in views.items():
+        mask = segment_classical(view).mask
+        assert mask.shape == view.shape[:2]
+        assert _iou(cv2.resize(mask, (320, 240), interpolation=cv2.INTER_AREA) > 127, gt) > 0.85
+    assert _iou(segment_classical(views[1920], reference_side_px=0).mask[::6, ::6], gt) < 0.1
