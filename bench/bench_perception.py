@@ -1,12 +1,14 @@
 """Benchmarks of DLO perception: accuracy on real photos and on renders with ground truth, and speed.
 
     .venv/bin/python bench/bench_perception.py                 # everything
-    .venv/bin/python bench/bench_perception.py --part real     # real dev photos only (also: sim, shape3d, tip, speed)
+    .venv/bin/python bench/bench_perception.py --part real     # real dev photos only (also: resolution, sim, …)
 
 Parts:
 - real: ../shared/data/cables_real_dev (60 real photos with per-cable masks and centrelines): mask IoU, instance
   count accuracy, instance F1, mean centreline error (perception.metrics defines them), for the learned and the
   classical segmenter, and for the ground-truth mask (the instance stage alone).
+- resolution: the real photos resized to 320×240 … 1920×1440 and scored in the 640×480 frame: the same view at
+  another resolution should give the same cables (and cost about the same).
 - sim: frames of the MuJoCo cell (held-out seeds) with ground-truth masks and centrelines: the same figures.
 - procedural: 60 held-out procedural scenes (textured, cluttered backgrounds; models.synth) at 640×480: the same.
 - shape3d: a cable (random smooth 3D curve, 2 mm thick) rendered by an exact pinhole model into 3–5 gripper-camera
@@ -101,8 +103,11 @@ def _score_segmenters(table, segmenters, frames, label):
 
 
 def load_dev(limit=None):
+    jpgs = sorted(glob.glob(str(DEV / "*.jpg")))[:limit]
+    if not jpgs:
+        sys.exit(f"error: no real dev photos (*.jpg) in {DEV}: the shared data folder sits beside the checkout")
     items = []
-    for jpg in sorted(glob.glob(str(DEV / "*.jpg")))[:limit]:
+    for jpg in jpgs:
         stem = jpg[:-4]
         rgb = cv2.cvtColor(cv2.imread(jpg), cv2.COLOR_BGR2RGB)
         gt_mask = cv2.imread(stem + "_mask_all.png", cv2.IMREAD_GRAYSCALE)
@@ -129,6 +134,31 @@ def bench_real(segmenters, limit=None):
     _score_segmenters(table, segmenters, [(rgb, gt_mask, lines) for _, rgb, gt_mask, lines in items], "real")
     table.add_row(*oracle.row("ground-truth mask"))
     console.print(table)
+
+
+def bench_resolution(segmenters, factors=(0.5, 1.0, 2.0, 3.0), limit=None):
+    """The real dev photos resized (320×240 … 1920×1440): the same view at another resolution should give the
+    same cables. Predicted centrelines are mapped back to the 640×480 frame and scored there (masks too), so
+    every row is comparable with the ×1 one; time is the whole pipeline's median per photo."""
+    items = load_dev(limit)
+    t = Table(title=f"real photos resized ({len(items)} images): figures in the 640×480 frame")
+    for c in ("segmenter", "size", "IoU (pooled)", "count acc", "instance F1", "centreline err px", "median ms"):
+        t.add_column(c)
+    for seg_name, seg in segmenters.items():
+        for f in factors:
+            size = (int(round(640 * f)), int(round(480 * f)))
+            tally, ms = Tally(), []
+            for _, rgb, gt, lines in track(items, description=f"resolution/{seg_name}/×{f:g}", console=console):
+                view = rgb if f == 1.0 else cv2.resize(rgb, size, interpolation=cv2.INTER_AREA if f < 1 else cv2.INTER_CUBIC)
+                r = perceive_dlo(view, segmenter=seg, method="learned" if seg is not None else "classical")
+                ms.append(r.elapsed_ms["total"])
+                mask = np.zeros_like(gt)
+                if r.mask is not None:
+                    mask = np.where(cv2.resize(r.mask, (640, 480), interpolation=cv2.INTER_AREA) > 127, 255, 0)
+                tally.add(mask, gt, [(i.points + 0.5) / f - 0.5 for i in r.instances], lines)
+            row = tally.row(seg_name)
+            t.add_row(seg_name, f"{size[0]}×{size[1]}", row[1], row[3], row[4], row[5], f"{np.median(ms):.1f}")
+    console.print(t)
 
 
 def bench_sim(segmenters, n_cells=8):
@@ -514,7 +544,8 @@ def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.j
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["all", "real", "sim", "procedural", "shape3d", "tip", "scan", "speed"], default="all")
+    ap.add_argument("--part", choices=["all", "real", "resolution", "sim", "procedural", "shape3d", "tip", "scan",
+                                           "speed"], default="all")
     ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
     ap.add_argument("--limit", type=int, default=None, help="only the first N real photos")
     ap.add_argument("--trials", type=int, default=20)
@@ -539,6 +570,8 @@ def main():
     segs = {k: v for k, v in {"learned": learned, "classical": None}.items() if k in args.segmenters.split(",")}
     if args.part in ("all", "real"):
         bench_real(segs, args.limit)
+    if args.part in ("all", "resolution"):
+        bench_resolution(segs, limit=args.limit)
     if args.part in ("all", "sim"):
         bench_sim(segs)
     if args.part in ("all", "procedural"):
