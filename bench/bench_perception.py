@@ -9,6 +9,7 @@ Parts:
   classical segmenter, and for the ground-truth mask (the instance stage alone).
 - resolution: the real photos resized to 320×240 … 1920×1440 and scored in the 640×480 frame: the same view at
   another resolution should give the same cables (and cost about the same).
+- perturbed: the real photos darker, overexposed, under gamma, a colour cast, uneven light, noise and defocus.
 - sim: frames of the MuJoCo cell (held-out seeds) with ground-truth masks and centrelines: the same figures.
 - procedural: 60 held-out procedural scenes (textured, cluttered backgrounds; models.synth) at 640×480: the same.
 - shape3d: a cable (random smooth 3D curve, 2 mm thick) rendered by an exact pinhole model into 3–5 gripper-camera
@@ -158,6 +159,45 @@ def bench_resolution(segmenters, factors=(0.5, 1.0, 2.0, 3.0), limit=None):
                 tally.add(mask, gt, [(i.points + 0.5) / f - 0.5 for i in r.instances], lines)
             row = tally.row(seg_name)
             t.add_row(seg_name, f"{size[0]}×{size[1]}", row[1], row[3], row[4], row[5], f"{np.median(ms):.1f}")
+    console.print(t)
+
+
+def _perturbations():
+    """Lighting and camera changes a cell sees (name → RGB → RGB), deterministic: an unseen photo is as likely
+    darker, overexposed, warmer, noisier or softer than the dev photos as it is to show another cable."""
+    rng = np.random.default_rng(0)
+
+    def scaled(gain):
+        return lambda x: np.clip(x.astype(np.float32) * np.asarray(gain, np.float32), 0, 255).astype(np.uint8)
+
+    return {
+        "as taken": lambda x: x,
+        "dark (×0.45)": scaled(0.45),
+        "overexposed (×1.4, clipped)": scaled(1.4),
+        "gamma 1.8": lambda x: (255 * (x / 255.0) ** 1.8).astype(np.uint8),
+        "warm cast (R×1.15, B×0.75)": scaled([1.15, 1.0, 0.75]),
+        "light falloff (×0.45 → ×1.15 across)": lambda x: scaled(np.linspace(0.45, 1.15, x.shape[1])[None, :, None])(x),
+        "sensor noise (σ 8)": lambda x: np.clip(x + rng.normal(0, 8, x.shape), 0, 255).astype(np.uint8),
+        "defocus (Gaussian σ 1.5 px)": lambda x: cv2.GaussianBlur(x, (0, 0), 1.5),
+    }
+
+
+def bench_perturbed(segmenters, limit=None):
+    """The real dev photos under lighting and camera changes (`_perturbations`), end to end: how much of each
+    figure survives conditions the photos were not taken in."""
+    items = load_dev(limit)
+    t = Table(title=f"real photos under other lighting and optics ({len(items)} images, 640×480)")
+    for c in ("segmenter", "condition", "IoU (pooled)", "count acc", "instance F1", "centreline err px"):
+        t.add_column(c)
+    for seg_name, seg in segmenters.items():
+        for cond, change in _perturbations().items():
+            tally = Tally()
+            for _, rgb, gt, lines in track(items, description=f"perturbed/{seg_name}/{cond}", console=console):
+                r = perceive_dlo(change(rgb), segmenter=seg, method="learned" if seg is not None else "classical")
+                tally.failures += not r.ok
+                tally.add(r.mask if r.mask is not None else np.zeros_like(gt), gt, [i.points for i in r.instances], lines)
+            row = tally.row(seg_name)
+            t.add_row(seg_name, cond, row[1], row[3], row[4], row[5])
     console.print(t)
 
 
@@ -544,7 +584,7 @@ def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.j
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["all", "real", "resolution", "sim", "procedural", "shape3d", "tip", "scan",
+    ap.add_argument("--part", choices=["all", "real", "resolution", "perturbed", "sim", "procedural", "shape3d", "tip", "scan",
                                            "speed"], default="all")
     ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
     ap.add_argument("--limit", type=int, default=None, help="only the first N real photos")
@@ -572,6 +612,8 @@ def main():
         bench_real(segs, args.limit)
     if args.part in ("all", "resolution"):
         bench_resolution(segs, limit=args.limit)
+    if args.part in ("all", "perturbed"):
+        bench_perturbed(segs, limit=args.limit)
     if args.part in ("all", "sim"):
         bench_sim(segs)
     if args.part in ("all", "procedural"):
