@@ -753,10 +753,10 @@ def _annotation_name(annotation: Any) -> str:
     return str(annotation).replace("typing.", "")
 
 
-def parse_param_overrides(items: list[str] | tuple[str, ...]) -> dict[str, Any]:
+def parse_param_overrides(items: list[str] | tuple[str, ...], source: str = "--param") -> dict[str, Any]:
     """``["grasp_distance=0.02", "mode=fast"]`` (as from ``--param``) → {name: YAML-typed value}.
 
-    Raises RecipeError naming the bad item.
+    Raises RecipeError naming the bad item and where it came from (`source`: the option, or the TUI's box).
     """
     out: dict[str, Any] = {}
     errors = []
@@ -764,12 +764,12 @@ def parse_param_overrides(items: list[str] | tuple[str, ...]) -> dict[str, Any]:
         name, sep, text = item.partition("=")
         name = name.strip()
         if not sep or not _PARAM_NAME.match(name):
-            errors.append(f"--param {item!r}: write NAME=VALUE (VALUE in YAML: 0.02, true, [1, 2], text)")
+            errors.append(f"{source} {item!r}: write NAME=VALUE (VALUE in YAML: 0.02, true, [1, 2], text)")
             continue
         try:
             out[name] = yaml.safe_load(text) if text.strip() else ""
         except yaml.YAMLError as e:
-            errors.append(f"--param {item!r}: the value is not valid YAML: {getattr(e, 'problem', e)}")
+            errors.append(f"{source} {item!r}: the value is not valid YAML: {getattr(e, 'problem', e)}")
     if errors:
         raise RecipeError(errors)
     return out

@@ -255,6 +255,7 @@ async def test_params_typed_on_the_recipes_screen_replace_the_recipes_own(app):
         await start_from_recipes_screen(pilot, app, "tiny", params="creep = 0.05", realtime=False)
         assert app.screen is app.get_screen("recipes")  # "creep = 0.05" is three words, not NAME=VALUE
         assert any("'creep'" in n.message and "NAME=VALUE" in n.message for n in app._notifications)
+        assert not any("--param" in n.message for n in app._notifications)  # the box is not the CLI option
         await start_from_recipes_screen(pilot, app, "tiny", params="nope=1", realtime=False)
         assert app.screen is app.get_screen("recipes")  # the recipe has no parameter 'nope'
         assert any("nope" in n.message for n in app._notifications)

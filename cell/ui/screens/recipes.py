@@ -62,7 +62,7 @@ def parse_param_text(text: str) -> dict[str, Any]:
         items = shlex.split(text)
     except ValueError as e:
         raise RecipeError([f"params {text!r}: {e} (close the quote)"]) from None
-    return parse_param_overrides(items)
+    return parse_param_overrides(items, source="params")
 
 
 class RecipesScreen(Screen):
