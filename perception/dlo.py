@@ -2,6 +2,8 @@
 
 The method is our own mix of the skeleton-graph family summarised in notes/dlo_methods.md (FASTDLO, mBEST):
 
+0. a mask bigger than a 640×480 view is first area-resized to that size (every px figure below is for such a
+   view), and the instances found are mapped back to its pixels at the end;
 1. mask → clean (specks dropped, pin holes filled) → distance transform (radius) → skeleton (Zhang), on a
    half-resolution mask when the cables are wide enough (the skeleton then costs a quarter);
 2. skeleton pixels → 8-neighbour graph (a diagonal link is dropped where an L-shaped 4-path exists, so a
@@ -75,9 +77,10 @@ class DloParams:
     seam_max_rms_px: float = 1.0
     seam_max_alike: float = 0.1  # (0 = no seam check)
     time_budget_ms: float = 500.0  # hard limit; past it, the result is a failure with a reason
-    # The lengths min_length_px, seam_min_length_px and knot_spacing_px are for an image whose longer side is
-    # this many px (a 640×480 camera); on other sizes they scale with that side, so that the same view at
-    # another resolution gives the same cables (0 = use them as they are).
+    # The px above are for an image whose longer side is this many px (a 640×480 camera): a bigger mask is read
+    # at this size (and the instances mapped back); on a smaller one the lengths min_length_px,
+    # seam_min_length_px and knot_spacing_px scale down with its side. So the same view at another resolution
+    # gives the same cables (0 = take every value as it is, at the mask's own size).
     reference_side_px: float = 640.0
 
 
@@ -533,7 +536,8 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
     """Cable instances of a binary mask (H×W bool, or uint8 0/255); `rgb` (H×W×3 uint8) helps at crossings.
 
     Returns a DloResult whose instances are sorted by length (longest first); points are px (x, y) at the
-    mask's resolution. elapsed_ms["instances"] is this function's time.
+    mask's resolution. A mask bigger than the reference view (`DloParams.reference_side_px`) is read at that
+    view's size and the instances are mapped back to it. elapsed_ms["instances"] is this function's time.
     """
     p = params or DloParams()
     t0 = time.perf_counter()
