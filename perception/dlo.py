@@ -577,7 +577,7 @@ def _extract_downscaled(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, t0:
     sw, sh = max(8, int(round(w * s))), max(8, int(round(h * s)))
     small = cv2.resize(m.astype(np.uint8) * np.uint8(255), (sw, sh), interpolation=cv2.INTER_AREA) > 127
     rgb_small = None
-    if rgb is not None and rgb.shape[:2] == (h, w):
+    if isinstance(rgb, np.ndarray) and rgb.ndim == 3 and rgb.shape[:2] == (h, w) and rgb.dtype == np.uint8:
         rgb_small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA)
     res = extract_instances(small, rgb_small, replace(p, time_budget_ms=max(
         1.0, p.time_budget_ms - (time.perf_counter() - t0) * 1e3)))

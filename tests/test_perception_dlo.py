@@ -407,5 +407,7 @@ def test_a_mask_larger_than_the_reference_view_is_read_at_that_size_and_mapped_b
     small = extract_instances(_draw([_curve(k) for k in ("diag1", "s")]))
     assert sorted(i.length_px for i in small.instances) == pytest.approx(
         sorted(i.length_px / s for i in res.instances), rel=0.01)
+    for rgb in ("photo.png", np.zeros((48, 64, 3), np.uint8), np.zeros((1440, 1920, 3), np.float32)):
+        assert len(extract_instances(m, rgb).instances) == 2  # an image that cannot be used is left out
     full_size = DloParams(reference_side_px=0, min_length_px=60 * s, seam_min_length_px=160 * s, knot_spacing_px=12 * s)
     assert len(extract_instances(m, params=full_size).instances) > 2
