@@ -111,11 +111,11 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
                       reference_side_px: float = 640.0) -> SegmentationResult:
     """Cables as thin structures that differ in colour from the local background (plain-ish backgrounds).
 
-    max_cable_width_px: widest cable expected (px); sets the background filter size (3× it: a median that
-    still sees mostly background beside a wide cable running diagonally). It and `min_area_px` are px of a
-    view whose longer side is `reference_side_px` (a 640×480 camera); on a bigger image they scale up with
-    that side, so that the same view at a higher resolution gives the same mask. A smaller image keeps them
-    as they are: it is as likely a crop as a coarser view, and a width limit set too wide costs little.
+    max_cable_width_px: widest cable expected (px); sets the background filter size (2× it). It and
+    `min_area_px` are px of a view whose longer side is `reference_side_px` (a 640×480 camera); on a bigger
+    image they scale up with that side, so that the same view at a higher resolution gives the same mask. A
+    smaller image keeps them as they are: it is as likely a crop as a coarser view, and a width limit set too
+    wide costs little.
     min_contrast: the least Lab distance (ΔE-like units) counted as foreground.
     shadow_residual: pixels that are the background in shadow within this residual are not foreground
     (`shadow_like`; 0 keeps them). Cables cast soft shadows beside themselves, which would widen the mask
@@ -131,7 +131,7 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
         max_cable_width_px *= max(h, w) / reference_side_px
         min_area_px *= (max(h, w) / reference_side_px) ** 2
     small = cv2.resize(rgb, (max(16, int(w * scale)), max(16, int(h * scale))), interpolation=cv2.INTER_AREA)
-    k = int(max_cable_width_px * scale * 3) | 1
+    k = int(max_cable_width_px * scale * 2) | 1
     k = max(5, k)
     lab8 = cv2.cvtColor(small, cv2.COLOR_RGB2LAB)
     bg8 = np.stack([cv2.medianBlur(np.ascontiguousarray(lab8[..., c]), k) for c in range(3)], axis=-1)
