@@ -6,7 +6,8 @@
 Parts:
 - real: ../shared/data/cables_real_dev (60 real photos with per-cable masks and centrelines): mask IoU, instance
   count accuracy, instance F1, mean centreline error (perception.metrics defines them), for the learned and the
-  classical segmenter, and for the ground-truth mask (the instance stage alone).
+  classical segmenter, auto (perceive_dlo's choice between them per image), and for the ground-truth mask (the
+  instance stage alone). `--segmenters` picks the rows of every 2D part.
 - resolution: the real photos resized to 320×240 … 1920×1440 and scored in the 640×480 frame: the same view at
   another resolution should give the same cables (and cost about the same).
 - perturbed: the real photos darker, overexposed, under gamma, a colour cast, uneven light, noise and defocus.
@@ -25,6 +26,7 @@ Simulator/render ground truth is used here only, never by perception itself.
 from __future__ import annotations
 
 import argparse
+import collections
 import glob
 import os
 import sys
@@ -93,14 +95,18 @@ def _table(title):
 
 def _score_segmenters(table, segmenters, frames, label):
     """A row per segmenter: each frame (rgb, ground-truth mask, centrelines) through `perceive_dlo`, pooled. An
-    image without a result counts with an empty mask (its cable pixels are missed, not left out)."""
+    image without a result counts with an empty mask (its cable pixels are missed, not left out). The auto row
+    is named with how many images it gave to the learned segmenter."""
     for seg_name, seg in segmenters.items():
         t = Tally()
+        used = collections.Counter()
         for rgb, gt, lines in track(frames, description=f"{label}/{seg_name}", console=console):
-            r = perceive_dlo(rgb, segmenter=seg, method="learned" if seg is not None else "classical")
+            r = perceive_dlo(rgb, segmenter=seg, method=seg_name)
+            used[r.segmenter] += 1
             t.failures += not r.ok
             t.add(r.mask if r.mask is not None else np.zeros_like(gt), gt, [i.points for i in r.instances], lines)
-        table.add_row(*t.row(seg_name))
+        name = f"auto ({used['learned']}/{len(frames)} learned)" if seg_name == "auto" else seg_name
+        table.add_row(*t.row(name))
 
 
 def load_dev(limit=None):
@@ -151,7 +157,7 @@ def bench_resolution(segmenters, factors=(0.5, 1.0, 2.0, 3.0), limit=None):
             tally, ms = Tally(), []
             for _, rgb, gt, lines in track(items, description=f"resolution/{seg_name}/×{f:g}", console=console):
                 view = rgb if f == 1.0 else cv2.resize(rgb, size, interpolation=cv2.INTER_AREA if f < 1 else cv2.INTER_CUBIC)
-                r = perceive_dlo(view, segmenter=seg, method="learned" if seg is not None else "classical")
+                r = perceive_dlo(view, segmenter=seg, method=seg_name)
                 ms.append(r.elapsed_ms["total"])
                 mask = np.zeros_like(gt)
                 if r.mask is not None:
@@ -193,7 +199,7 @@ def bench_perturbed(segmenters, limit=None):
         for cond, change in _perturbations().items():
             tally = Tally()
             for _, rgb, gt, lines in track(items, description=f"perturbed/{seg_name}/{cond}", console=console):
-                r = perceive_dlo(change(rgb), segmenter=seg, method="learned" if seg is not None else "classical")
+                r = perceive_dlo(change(rgb), segmenter=seg, method=seg_name)
                 tally.failures += not r.ok
                 tally.add(r.mask if r.mask is not None else np.zeros_like(gt), gt, [i.points for i in r.instances], lines)
             row = tally.row(seg_name)
@@ -591,7 +597,8 @@ def main():
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads for the accuracy parts")
     ap.add_argument("--baseline", type=float, default=0.03, help="shape3d: views offset up to ± this (m)")
-    ap.add_argument("--segmenters", default="learned,classical", help="which segmenters the 2D parts compare")
+    ap.add_argument("--segmenters", default="learned,classical,auto",
+                    help="which segmenters the 2D parts compare (auto: perceive_dlo's choice per image)")
     ap.add_argument("--geometry-mask", choices=["learned", "classical", "truth", "all"], default="all",
                     help="masks for the shape3d and tip parts (truth = the exact rendered mask: geometry alone)")
     ap.add_argument("--overlays", default=None, help="also write overlay PNGs of a few real photos to this folder")
@@ -607,7 +614,9 @@ def main():
     learned = LearnedSegmenter(model)
     console.print(f"segmenter weights: epoch {meta.get('epoch')}, val IoU {meta.get('val_iou')}, "
                   f"command: {meta.get('command')}")
-    segs = {k: v for k, v in {"learned": learned, "classical": None}.items() if k in args.segmenters.split(",")}
+    # name → the segmenter object perceive_dlo gets; the name is its method (auto: classical, else learned)
+    segs = {k: v for k, v in {"learned": learned, "classical": None, "auto": learned}.items()
+            if k in args.segmenters.split(",")}
     if args.part in ("all", "real"):
         bench_real(segs, args.limit)
     if args.part in ("all", "resolution"):

@@ -126,9 +126,10 @@ def train_segmentation(out_dir, seed, epochs, samples_per_epoch, batch_size, ren
               help="Folder for <stem>_mask.png, <stem>.json (and <stem>_overlay.png).")
 @click.option("--json", "as_json", is_flag=True, help="Also print the results as a JSON list on stdout.")
 @click.option("--overlay", is_flag=True, help="Also write <stem>_overlay.png: the splines drawn on the image.")
-@click.option("--segmenter", type=click.Choice(["learned", "classical"]), default=None,
-              help="Cable segmenter [default: classical, the better of the two on real photos (docs/perception.md); "
-                   "learned when --weights is given].")
+@click.option("--segmenter", type=click.Choice(["auto", "classical", "learned"]), default=None,
+              help="Cable segmenter [default: auto — classical, the better on plain surfaces, and learned where "
+                   "the classical mask is mostly not cable-shaped (textured or cluttered surfaces; "
+                   "docs/perception.md); learned when --weights is given].")
 @click.option("--weights", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Weights of the learned segmenter (default: the ones shipped with harnesscell).")
 def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights):
@@ -143,11 +144,12 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights):
     from perception.dlo import perceive_dlo
 
     if segmenter is None:
-        segmenter = "learned" if weights else "classical"
+        segmenter = "learned" if weights else "auto"
     elif weights and segmenter == "classical":
-        raise CellError("--weights: only the learned segmenter has weights (drop --weights, or use --segmenter learned)")
-    seg = None
-    if segmenter == "learned":
+        raise CellError("--weights: only the learned segmenter has weights (drop --weights, or use --segmenter "
+                        "learned or auto)")
+    seg = None  # auto without --weights loads the shipped network only for a photo that needs it
+    if segmenter == "learned" or (segmenter == "auto" and weights):
         from models.weights import load_segmenter
         from perception.segment import LearnedSegmenter
 
@@ -173,7 +175,7 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights):
         stem = path.stem
         cv2.imwrite(str(out / f"{stem}_mask.png"), mask)
         doc = {"image": str(path), "width": w, "height": h, "ok": res.ok, "reason": res.reason,
-               "segmenter": segmenter, "instances": [inst.to_json() for inst in res.instances], "mask": f"{stem}_mask.png",
+               "segmenter": res.segmenter or segmenter, "instances": [inst.to_json() for inst in res.instances], "mask": f"{stem}_mask.png",
                "elapsed_ms": {k: round(float(res.elapsed_ms.get(k, 0.0)), 2)
                               for k in ("segment", "instances", "total")}}
         if overlay:

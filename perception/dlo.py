@@ -1057,20 +1057,52 @@ def support_mask(instances: list[CableInstance], shape: tuple[int, int], margin_
 
 
 def perceive_dlo(rgb: np.ndarray, segmenter: Any = None, method: str = "learned",
-                 params: DloParams | None = None) -> DloResult:
-    """Image → mask (`perception.segment`) → cable instances; elapsed_ms = {segment, instances, total}."""
+                 params: DloParams | None = None, auto_min_explained: float = 0.8) -> DloResult:
+    """Image → mask (`perception.segment`) → cable instances; elapsed_ms = {segment, instances, total}.
+
+    method: "learned" | "classical" | "auto". Auto runs the classical segmenter, and when it finds cables but
+    less than `auto_min_explained` of its foreground lies on them, the learned one instead: the classical rule
+    assumes a plain surface, and a textured or cluttered one shows as foreground the instance stage rejects
+    (on the real dev photos 95 % have ≥ 0.85 of it explained; the median textured procedural scene 0.77). A
+    classical result with no cable stands (the network finds "cables" in pure noise); so does it when the
+    learned result has none. `result.segmenter` says which ran.
+    """
+    if method != "auto":
+        res, _ = _perceive(rgb, segmenter, method, params)
+        return res
+    first, explained = _perceive(rgb, None, "classical", params)
+    if not first.ok or explained >= auto_min_explained:
+        return first
+    second, _ = _perceive(rgb, segmenter, "learned", params)
+    kept = second if second.ok else first
+    kept.elapsed_ms = {k: first.elapsed_ms.get(k, 0.0) + second.elapsed_ms.get(k, 0.0)
+                       for k in ("segment", "instances", "total")}
+    return kept
+
+
+def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None) -> tuple[DloResult, float]:
+    """One segmenter's `perceive_dlo`, and the share of its foreground that the accepted cables explain."""
     from perception.segment import segment
 
     t0 = time.perf_counter()
     seg = segment(rgb, method=method, segmenter=segmenter)
     t1 = time.perf_counter()
     if not seg.ok:
-        return DloResult.failure(seg.reason or "segmentation failed",
-                                 elapsed_ms={"segment": (t1 - t0) * 1e3, "instances": 0.0, "total": (t1 - t0) * 1e3})
+        res = DloResult.failure(seg.reason or "segmentation failed",
+                                elapsed_ms={"segment": (t1 - t0) * 1e3, "instances": 0.0, "total": (t1 - t0) * 1e3})
+        res.segmenter = method
+        return res, 0.0
     res = extract_instances(seg.mask, rgb, params)
     # The mask returned is the segmentation's foreground near the accepted cables: what the instance stage
     # rejected (specks, edges, frame artefacts) is not reported as cable.
-    res.mask = (seg.mask & support_mask(res.instances, seg.mask.shape)) if res.ok else seg.mask
+    explained = 0.0
+    if res.ok:
+        foreground = np.count_nonzero(seg.mask)
+        res.mask = seg.mask & support_mask(res.instances, seg.mask.shape)
+        explained = np.count_nonzero(res.mask) / foreground if foreground else 0.0
+    else:
+        res.mask = seg.mask
+    res.segmenter = seg.method or method
     t2 = time.perf_counter()
     res.elapsed_ms = {"segment": (t1 - t0) * 1e3, "instances": (t2 - t1) * 1e3, "total": (t2 - t0) * 1e3}
-    return res
+    return res, explained

@@ -103,6 +103,7 @@ class DloResult:
     mask: np.ndarray | None = None
     elapsed_ms: dict = field(default_factory=dict)
     crossings: int = 0
+    segmenter: str | None = None  # which segmenter made the mask (perceive_dlo), None when a mask was given
 
     @classmethod
     def failure(cls, reason: str, mask: np.ndarray | None = None, elapsed_ms: dict | None = None) -> "DloResult":

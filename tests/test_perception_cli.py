@@ -9,6 +9,7 @@ import numpy as np
 from click.testing import CliRunner
 
 from cell.cli import cli
+from photos import table_scene
 
 
 def _photo(path, bg=(225, 225, 220)):
@@ -75,13 +76,15 @@ def test_train_segmentation_rejects_bad_numbers_and_missing_renders(tmp_path):
     assert r.exit_code != 0 and "--epochs" in r.output
 
 
-def test_perceive_dlo_segmenter_default_is_classical_and_weights_imply_learned(tmp_path):
+def test_perceive_dlo_segmenter_default_is_auto_and_weights_imply_learned(tmp_path):
     from models.weights import DEFAULT_WEIGHTS
 
     img = _photo(tmp_path / "a.png")
-    r = CliRunner().invoke(cli, ["perceive", "dlo", str(img), "--out", str(tmp_path / "d")])
+    cv2.imwrite(str(tmp_path / "grain.png"), cv2.cvtColor(table_scene(150), cv2.COLOR_RGB2BGR))
+    r = CliRunner().invoke(cli, ["perceive", "dlo", str(img), str(tmp_path / "grain.png"), "--out", str(tmp_path / "d")])
     assert r.exit_code == 0, r.output
-    assert json.loads((tmp_path / "d" / "a.json").read_text())["segmenter"] == "classical"
+    assert json.loads((tmp_path / "d" / "a.json").read_text())["segmenter"] == "classical"  # a plain surface
+    assert json.loads((tmp_path / "d" / "grain.json").read_text())["segmenter"] == "learned"
     r = CliRunner().invoke(cli, ["perceive", "dlo", str(img), "--out", str(tmp_path / "w"),
                                  "--weights", str(DEFAULT_WEIGHTS)])
     assert r.exit_code == 0, r.output

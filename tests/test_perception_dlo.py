@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from perception.dlo import DloParams, extract_instances
+from photos import table_scene
 
 
 def _curve(kind: str, n: int = 400) -> np.ndarray:
@@ -411,3 +412,28 @@ def test_a_mask_larger_than_the_reference_view_is_read_at_that_size_and_mapped_b
         assert len(extract_instances(m, rgb).instances) == 2  # an image that cannot be used is left out
     full_size = DloParams(reference_side_px=0, min_length_px=60 * s, seam_min_length_px=160 * s, knot_spacing_px=12 * s)
     assert len(extract_instances(m, params=full_size).instances) > 2
+
+
+def test_auto_keeps_the_classical_result_on_a_plain_surface_and_hands_a_grained_one_to_the_network():
+    from perception.dlo import perceive_dlo
+    from perception.types import SegmentationResult
+
+    plain = table_scene(0)
+    auto, classical = perceive_dlo(plain, method="auto"), perceive_dlo(plain, method="classical")
+    assert auto.segmenter == classical.segmenter == "classical" and len(auto.instances) == 2
+    assert all(np.array_equal(a.points, c.points) for a, c in zip(auto.instances, classical.instances))
+
+    # With grain the classical mask is mostly strokes the instance stage rejects: the network's result instead.
+    grained = table_scene(150)
+    auto, learned = perceive_dlo(grained, method="auto"), perceive_dlo(grained, method="learned")
+    assert auto.segmenter == learned.segmenter == "learned"
+    assert [len(i.points) for i in auto.instances] == [len(i.points) for i in learned.instances]
+
+    # A network that finds nothing leaves the classical result standing; a bad image is classical's failure.
+    def finds_nothing(rgb):
+        return SegmentationResult(ok=True, mask=np.zeros(rgb.shape[:2], np.uint8), method="learned")
+
+    kept = perceive_dlo(grained, segmenter=finds_nothing, method="auto")
+    assert kept.ok and kept.segmenter == "classical" and len(kept.instances) > 0
+    blank = perceive_dlo(np.full((480, 640, 3), 255, np.uint8), method="auto")
+    assert not blank.ok and "blank" in blank.reason and blank.segmenter == "classical"

@@ -1,0 +1,22 @@
+"""Synthetic photos shared by the perception tests (drawn with OpenCV, known content)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def table_scene(n_strokes: int, seed: int = 0) -> np.ndarray:
+    """Two cables on a wooden table whose grain is `n_strokes` short dark strokes (640×480 RGB)."""
+    rng = np.random.default_rng(seed)
+    rgb = np.zeros((480, 640, 3), np.uint8)
+    rgb[:] = (200, 170, 120)
+    for _ in range(n_strokes):
+        x, y, length = int(rng.integers(0, 640)), int(rng.integers(0, 480)), int(rng.integers(15, 45))
+        cv2.line(rgb, (x, y), (x + length, y + int(rng.integers(-3, 4))), (150, 115, 70), int(rng.integers(2, 4)),
+                 cv2.LINE_AA)
+    t = np.linspace(0, 1, 300)
+    for k, colour in enumerate(((30, 40, 200), (20, 20, 20))):
+        pts = np.stack([60 + 520 * t, 150 + 180 * k + 60 * np.sin(2 * np.pi * t + k)], axis=1)
+        cv2.polylines(rgb, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], False, colour, 9, cv2.LINE_AA)
+    return rgb
