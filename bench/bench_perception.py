@@ -241,6 +241,13 @@ def bench_sim(segmenters, n_cells=8):
 def bench_procedural(segmenters, n=60, seed=9_000_001):
     """Held-out procedural scenes (models.synth, a seed no training run uses), drawn at the segmenter's working
     resolution and enlarged ×2 to 640×480: textured and cluttered backgrounds that real dev photos lack."""
+    table = _table(f"procedural scenes: {n} held out (seed {seed}, 640×480)")
+    _score_segmenters(table, segmenters, procedural_scenes(n, seed), "procedural")
+    console.print(table)
+
+
+def procedural_scenes(n=60, seed=9_000_001):
+    """(rgb, ground-truth mask, centrelines) of `n` procedural scenes at 640×480 (see `bench_procedural`)."""
     from models.synth import sample_for_index
 
     scenes = []
@@ -255,9 +262,7 @@ def bench_procedural(segmenters, n=60, seed=9_000_001):
             if len(px) > 30:
                 lines.append(px)
         scenes.append((rgb, gt, lines))
-    table = _table(f"procedural scenes: {n} held out (seed {seed}, 640×480)")
-    _score_segmenters(table, segmenters, scenes, "procedural")
-    console.print(table)
+    return scenes
 
 
 # --- 3D shape from exact pinhole renders ------------------------------------------------------------
@@ -511,6 +516,15 @@ def bench_speed(segmenter, limit=30):
             perceive_dlo(items[0][1], segmenter=segmenter)
         rows += pipeline_rows("learned", threads, segmenter=segmenter)
     torch.set_num_threads(1)
+    # auto (the CLI's default): the dev photos all stay classical; on the procedural scenes it hands to the
+    # network, the classical run comes first and both are paid
+    auto = [perceive_dlo(rgb, segmenter=segmenter, method="auto") for _, rgb, _, _ in items]
+    rows.append(("full pipeline (auto, dev photos)", 1, [r.elapsed_ms["total"] for r in auto]))
+    handed = [r for r in (perceive_dlo(rgb, segmenter=segmenter, method="auto")
+                          for rgb, _, _ in procedural_scenes(limit)) if r.segmenter == "learned"]
+    if handed:
+        rows.append((f"full pipeline (auto, {len(handed)} procedural scenes handed to the network)", 1,
+                     [r.elapsed_ms["total"] for r in handed]))
     load = os.getloadavg()[0]
     t = Table(title=f"speed per 640×480 photo ({len(items)} photos, {os.cpu_count()} CPU cores, "
                     f"load average {load:.1f} at the end of the run)")
