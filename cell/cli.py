@@ -186,7 +186,7 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights):
         results.append(doc)
         if not as_json:
             what = f"{len(res.instances)} cable(s)" if res.ok else f"no result: {res.reason}"
-            click.echo(f"{path.name}: {what}  ({doc['elapsed_ms']['total']:.0f} ms)")
+            click.echo(f"{path.name}: {what}  ({doc['segmenter']}, {doc['elapsed_ms']['total']:.0f} ms)")
     if as_json:
         click.echo(json.dumps(results))
     if unreadable:
