@@ -570,8 +570,8 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
 def _extract_downscaled(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, t0: float) -> DloResult:
     """`extract_instances` of a mask larger than the reference view: run at the reference size (area-averaged,
     so a cable keeps its centre), the instances mapped back to the mask's pixels. Every px constant of the
-    stage (spur and gap allowances, the centring window, the shadow of a crossing) then means what it means on
-    a 640×480 view, and a 12-Mpx photo costs what a VGA one does."""
+    stage (pin holes filled, spur and gap allowances, the centring window) then means what it means on a
+    640×480 view, and a 12-Mpx photo costs what a VGA one does."""
     h, w = m.shape
     s = p.reference_side_px / max(h, w)
     sw, sh = max(8, int(round(w * s))), max(8, int(round(h * s)))
