@@ -15,8 +15,7 @@ import numpy as np
 import py_trees
 
 from cell.geometry import inv, T_to_pose
-from perception.dlo import DloParams, extract_instances
-from perception.segment import segment
+from perception.dlo import DloParams, perceive_dlo
 from perception.types import CableInstance, DloResult, Shape3D
 
 #: Gripper pointing straight down with its x axis along base +x (the cell config's convention).
@@ -65,13 +64,9 @@ def segmenter_for(skill) -> str:
 
 
 def perceive(rgb: np.ndarray, method: str = "classical", min_length_px: float = 20.0) -> DloResult:
-    """Cable instances of one RGB image: segmentation (`perception.segment`) → instances (`perception.dlo`)."""
-    seg = segment(rgb, method=method)
-    if not seg.ok:
-        return DloResult.failure(seg.reason or "segmentation failed")
-    res = extract_instances(seg.mask, rgb, DloParams(min_length_px=min_length_px))
-    res.mask = seg.mask
-    return res
+    """Cable instances of one RGB image (`perception.dlo.perceive_dlo`), keeping instances down to
+    `min_length_px`: the stub of wire a gripper camera sees is shorter than a photo's cables."""
+    return perceive_dlo(rgb, method=method, params=DloParams(min_length_px=min_length_px))
 
 
 def instance_colour(inst: CableInstance, rgb: np.ndarray) -> np.ndarray:
