@@ -423,7 +423,12 @@ def _fit_spline(points: np.ndarray, spacing: float, knot_px: float) -> tuple[np.
     smoothing spline adds knots until a residual target is met: 2–3× the time, and on a noisy arc a worse fit),
     and one banded least-squares solve. `tck` is in `splprep`'s form, so `splev` evaluates it.
     """
-    pts, s, k, knots = _spline_setup(points, spacing, knot_px)
+    return _fit_prepared(*_spline_setup(points, spacing, knot_px), spacing)
+
+
+def _fit_prepared(pts: np.ndarray, s: np.ndarray | None, k: int, knots: np.ndarray | None,
+                  spacing: float) -> tuple[np.ndarray, tuple | None, float]:
+    """`_fit_spline` of what `_spline_setup` returned (points, arc length, degree, knots)."""
     if knots is None:
         return pts[:1], None, 0.0
     u = s / s[-1]
@@ -459,23 +464,24 @@ def _fit_splines(lines: list[np.ndarray], spacing: float, knot_px: float) -> lis
     """`_fit_spline` for many paths at once: the same least-squares cubic B-splines (the same knots, so the same
     unique solution), with one banded Cholesky solve for all of them (their normal equations form one
     block-diagonal band) and the basis evaluated for all points together. A path too short for a cubic, or
-    whose normal equations are singular, goes through `_fit_spline` on its own."""
+    whose normal equations are singular, is fitted on its own (`_fit_prepared`, from the same set-up)."""
     out: list = [None] * len(lines)
-    us, pts_all, arc, knots, idx = [], [], [], [], []
+    setups, idx = [], []  # (points, arc length, degree, knots) of the paths fitted together
     for i, line in enumerate(lines):
         pts = np.asarray(line, float)
         pts = pts[np.isfinite(pts).all(axis=1)]  # never expected; a non-finite point would break the knot search
-        pts, s, k, t = _spline_setup(pts, spacing, knot_px)
-        if t is None or k < 3:
-            out[i] = _fit_spline(pts, spacing, knot_px)
+        setup = _spline_setup(pts, spacing, knot_px)
+        if setup[3] is None or setup[2] < 3:
+            out[i] = _fit_prepared(*setup, spacing)
             continue
-        us.append(s / s[-1])
-        pts_all.append(pts)
-        arc.append(float(s[-1]))
-        knots.append(t)
+        setups.append(setup)
         idx.append(i)
     if not idx:
         return out
+    pts_all = [st[0] for st in setups]
+    us = [st[1] / st[1][-1] for st in setups]
+    arc = [float(st[1][-1]) for st in setups]
+    knots = [st[3] for st in setups]
     n_coef = np.array([len(t) - 4 for t in knots])
     n_inner = n_coef - 4
     coef0 = np.concatenate([[0], np.cumsum(n_coef)[:-1]])  # each path's first coefficient in the joint system
@@ -513,7 +519,7 @@ def _fit_splines(lines: list[np.ndarray], spacing: float, knot_px: float) -> lis
         coef = solveh_banded(ab, rhs, check_finite=False)
     except np.linalg.LinAlgError:  # some path's system is singular: every path on its own
         for k, i in enumerate(idx):
-            out[i] = _fit_spline(pts_all[k], spacing, knot_px)
+            out[i] = _fit_prepared(*setups[k], spacing)
         return out
     n_out = np.maximum(2, np.ceil(np.array(arc) / spacing).astype(int) + 1)
     which_o = np.repeat(np.arange(len(idx)), n_out)
@@ -524,7 +530,7 @@ def _fit_splines(lines: list[np.ndarray], spacing: float, knot_px: float) -> lis
     xy = np.einsum("pk,pkd->pd", basis_o, coef[first_o[:, None] + np.arange(4)])
     for k, (i, piece) in enumerate(zip(idx, np.split(xy, np.cumsum(n_out)[:-1]))):
         if bad[k]:
-            out[i] = _fit_spline(pts_all[k], spacing, knot_px)
+            out[i] = _fit_prepared(*setups[k], spacing)
             continue
         c = coef[coef0[k]:coef0[k] + n_coef[k]]
         out[i] = (piece, (knots[k], [c[:, 0].copy(), c[:, 1].copy()], 3),
