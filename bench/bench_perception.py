@@ -93,18 +93,34 @@ def _table(title):
     return t
 
 
+def _tally(seg_name, seg, frames, label, change=None, factor=1.0):
+    """Each frame (rgb, ground-truth mask, centrelines) through `perceive_dlo`, pooled: (Tally, total ms per frame,
+    how often each segmenter ran). `change` alters the image first; `factor` resizes it, and the result is
+    mapped back to the frame's own pixels before scoring. An image without a result counts with an empty mask
+    (its cable pixels are missed, not left out)."""
+    t, ms, used = Tally(), [], collections.Counter()
+    for rgb, gt, lines in track(frames, description=f"{label}/{seg_name}", console=console):
+        view = change(rgb) if change is not None else rgb
+        if factor != 1.0:
+            size = (int(round(rgb.shape[1] * factor)), int(round(rgb.shape[0] * factor)))
+            view = cv2.resize(view, size, interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_CUBIC)
+        r = perceive_dlo(view, segmenter=seg, method=seg_name)
+        ms.append(r.elapsed_ms["total"])
+        used[r.segmenter] += 1
+        t.failures += not r.ok
+        mask = np.zeros_like(gt)
+        if r.mask is not None:
+            mask = r.mask if factor == 1.0 else np.where(
+                cv2.resize(r.mask, gt.shape[::-1], interpolation=cv2.INTER_AREA) > 127, 255, 0)
+        pred = [i.points if factor == 1.0 else (i.points + 0.5) / factor - 0.5 for i in r.instances]
+        t.add(mask, gt, pred, lines)
+    return t, ms, used
+
+
 def _score_segmenters(table, segmenters, frames, label):
-    """A row per segmenter: each frame (rgb, ground-truth mask, centrelines) through `perceive_dlo`, pooled. An
-    image without a result counts with an empty mask (its cable pixels are missed, not left out). The auto row
-    is named with how many images it gave to the learned segmenter."""
+    """A row per segmenter (`_tally`); the auto row is named with how many images it gave to the learned one."""
     for seg_name, seg in segmenters.items():
-        t = Tally()
-        used = collections.Counter()
-        for rgb, gt, lines in track(frames, description=f"{label}/{seg_name}", console=console):
-            r = perceive_dlo(rgb, segmenter=seg, method=seg_name)
-            used[r.segmenter] += 1
-            t.failures += not r.ok
-            t.add(r.mask if r.mask is not None else np.zeros_like(gt), gt, [i.points for i in r.instances], lines)
+        t, _, used = _tally(seg_name, seg, frames, label)
         name = f"auto ({used['learned']}/{len(frames)} learned)" if seg_name == "auto" else seg_name
         table.add_row(*t.row(name))
 
@@ -147,24 +163,16 @@ def bench_resolution(segmenters, factors=(0.5, 1.0, 2.0, 3.0), limit=None):
     """The real dev photos resized (320×240 … 1920×1440): the same view at another resolution should give the
     same cables. Predicted centrelines are mapped back to the 640×480 frame and scored there (masks too), so
     every row is comparable with the ×1 one; time is the whole pipeline's median per photo."""
-    items = load_dev(limit)
-    t = Table(title=f"real photos resized ({len(items)} images): figures in the 640×480 frame")
+    frames = [(rgb, gt, lines) for _, rgb, gt, lines in load_dev(limit)]
+    t = Table(title=f"real photos resized ({len(frames)} images): figures in the 640×480 frame")
     for c in ("segmenter", "size", "IoU (pooled)", "count acc", "instance F1", "centreline err px", "median ms"):
         t.add_column(c)
     for seg_name, seg in segmenters.items():
         for f in factors:
-            size = (int(round(640 * f)), int(round(480 * f)))
-            tally, ms = Tally(), []
-            for _, rgb, gt, lines in track(items, description=f"resolution/{seg_name}/×{f:g}", console=console):
-                view = rgb if f == 1.0 else cv2.resize(rgb, size, interpolation=cv2.INTER_AREA if f < 1 else cv2.INTER_CUBIC)
-                r = perceive_dlo(view, segmenter=seg, method=seg_name)
-                ms.append(r.elapsed_ms["total"])
-                mask = np.zeros_like(gt)
-                if r.mask is not None:
-                    mask = np.where(cv2.resize(r.mask, (640, 480), interpolation=cv2.INTER_AREA) > 127, 255, 0)
-                tally.add(mask, gt, [(i.points + 0.5) / f - 0.5 for i in r.instances], lines)
+            tally, ms, _ = _tally(seg_name, seg, frames, f"resolution/×{f:g}", factor=f)
             row = tally.row(seg_name)
-            t.add_row(seg_name, f"{size[0]}×{size[1]}", row[1], row[3], row[4], row[5], f"{np.median(ms):.1f}")
+            size = f"{int(round(640 * f))}×{int(round(480 * f))}"
+            t.add_row(seg_name, size, row[1], row[3], row[4], row[5], f"{np.median(ms):.1f}")
     console.print(t)
 
 
@@ -191,18 +199,13 @@ def _perturbations():
 def bench_perturbed(segmenters, limit=None):
     """The real dev photos under lighting and camera changes (`_perturbations`), end to end: how much of each
     figure survives conditions the photos were not taken in."""
-    items = load_dev(limit)
-    t = Table(title=f"real photos under other lighting and optics ({len(items)} images, 640×480)")
+    frames = [(rgb, gt, lines) for _, rgb, gt, lines in load_dev(limit)]
+    t = Table(title=f"real photos under other lighting and optics ({len(frames)} images, 640×480)")
     for c in ("segmenter", "condition", "IoU (pooled)", "count acc", "instance F1", "centreline err px"):
         t.add_column(c)
     for seg_name, seg in segmenters.items():
         for cond, change in _perturbations().items():
-            tally = Tally()
-            for _, rgb, gt, lines in track(items, description=f"perturbed/{seg_name}/{cond}", console=console):
-                r = perceive_dlo(change(rgb), segmenter=seg, method=seg_name)
-                tally.failures += not r.ok
-                tally.add(r.mask if r.mask is not None else np.zeros_like(gt), gt, [i.points for i in r.instances], lines)
-            row = tally.row(seg_name)
+            row = _tally(seg_name, seg, frames, f"perturbed/{cond}", change=change)[0].row(seg_name)
             t.add_row(seg_name, cond, row[1], row[3], row[4], row[5])
     console.print(t)
 
