@@ -44,7 +44,7 @@ from scipy.linalg import solveh_banded
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 from skimage.morphology import skeletonize
 
-from perception.types import CableInstance, DloResult
+from perception.types import REFERENCE_SIDE_PX, CableInstance, DloResult
 
 _OFFSETS_HALF = ((0, 1), (1, 0), (1, 1), (1, -1))  # (dy, dx): each undirected 8-neighbour link once
 
@@ -81,7 +81,7 @@ class DloParams:
     # at this size (and the instances mapped back); on a smaller one the lengths min_length_px,
     # seam_min_length_px and knot_spacing_px scale down with its side. So the same view at another resolution
     # gives the same cables (0 = take every value as it is, at the mask's own size).
-    reference_side_px: float = 640.0
+    reference_side_px: float = REFERENCE_SIDE_PX
 
 
 class _Timeout(Exception):

@@ -25,7 +25,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from perception.types import SegmentationResult
+from perception.types import REFERENCE_SIDE_PX, SegmentationResult
 
 
 def check_image(rgb: Any) -> str | None:
@@ -108,7 +108,7 @@ def shadow_like(rgb: np.ndarray, background: np.ndarray, max_residual: float,
 
 def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_contrast: float = 12.0,
                       min_area_px: int = 60, shadow_residual: float = 0.05,
-                      reference_side_px: float = 640.0) -> SegmentationResult:
+                      reference_side_px: float = REFERENCE_SIDE_PX) -> SegmentationResult:
     """Cables as thin structures that differ in colour from the local background (plain-ish backgrounds).
 
     max_cable_width_px: widest cable expected (px); sets the background filter size (2× it). It and
@@ -219,8 +219,8 @@ class LearnedSegmenter:
         # above `threshold`. A thin or pale cable's probability sags below 0.5 along stretches (beside a crossing,
         # under a highlight) and one threshold cuts it into pieces.
         bh, bw = base.shape
-        # min_area_px is px of a 640-px view: the same share of any photo's frame, at the working resolution.
-        min_area = max(1, int(round(self.min_area_px * (max(bw, bh) / 640.0) ** 2)))
+        # min_area_px is px of the reference view: the same share of any photo's frame, at the working resolution.
+        min_area = max(1, int(round(self.min_area_px * (max(bw, bh) / REFERENCE_SIDE_PX) ** 2)))
         # One labelling does both: a component is kept when it reaches `threshold` and is no speck.
         weak = (base > self.low_threshold).astype(np.uint8)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(weak, connectivity=8)

@@ -11,6 +11,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: The longer side, in px, of the view that perception's px figures (cable widths, lengths, speck areas) are
+#: written for: a 640×480 camera. Bigger images are read at that size or have the figures scaled up.
+REFERENCE_SIDE_PX = 640.0
+
 
 @dataclass
 class SegmentationResult:
