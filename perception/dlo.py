@@ -10,7 +10,9 @@ The method is our own mix of the skeleton-graph family summarised in notes/dlo_m
    thin line has degree 2 everywhere); junctions = degree ≥ 3, endpoints = degree 1;
 3. the graph cut at the junctions gives simple *segments*; spurs (a free end and a junction, shorter than
    ~2 radii, as mBEST) are removed; junctions joined by a segment shorter than ~2.5 radii merge into one
-   *crossing cluster* (an X crossing of two wide cables skeletonises into two Y's and a short bridge);
+   *crossing cluster* (an X crossing of two wide cables skeletonises into two Y's and a short bridge); a
+   longer bridge (a shallow crossing's overlap) merges its junctions when their ends pair at a lower cost
+   together than apart, by more than the cost of one free end;
 4. at each cluster the segment ends are paired so that cables go straight through: the pairing minimises the
    summed bending (1 + cos of the two inward directions), the misalignment with the chord between the ends and,
    when an image is given, the colour difference (Lab); an end may stay unpaired (a T: a cable ending at
@@ -57,6 +59,7 @@ class DloParams:
     spacing_px: float = 4.0  # output centreline point spacing
     spur_factor: float = 2.0  # spurs shorter than spur_factor·radius (+3 px) are pruned
     merge_factor: float = 2.5  # junctions closer than merge_factor·radius (+3 px) form one crossing
+    bridge_factor: float = 12.0  # … closer than this·its own radius (+3 px): one if their ends pair at less cost
     max_pair_cost: float = 0.9  # an end pairing costlier than this leaves both ends free
     unpaired_cost: float = 0.45  # cost of leaving an end free at a cluster
     colour_weight: float = 0.5  # weight of the Lab colour difference in the pairing cost (with an image)
@@ -740,6 +743,12 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         merged_r[root] = max(merged_r.get(root, 0.0), float(cluster_r[c]))
     partner: dict[tuple[int, int], tuple[int, int]] = {}
     crossings = 0
+    # A bridge between two junction clusters longer than the merge rule above may still be the overlap of two
+    # cables crossing at a shallow angle (two Y's); it is merged when pairing the ends of both clusters
+    # together costs less than pairing each cluster on its own (the bridge's ends then belong to nobody).
+    bridges = sorted((seg_len[s_i], s_i) for s_i, (ea, eb) in enumerate(seg_end_cl)
+                     if alive[s_i] and ea >= 0 and eb >= 0 and uf.find(ea) != uf.find(eb)
+                     and seg_len[s_i] < p.bridge_factor * float(np.median(rad_px[segments[s_i]])) + 3)
     crossing_ends = [(cl, s_i, side) for cl, ends in ends_at.items() if len(ends) >= 2 for s_i, side in ends]
     if crossing_ends:
         r_end = np.array([max(1.0, merged_r.get(cl, 1.0)) for cl, _, _ in crossing_ends])
@@ -751,13 +760,10 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
             all_cols = _end_colours(rgb, [seg_pts[s_i] for _, s_i, _ in crossing_ends],
                                     [side == 0 for _, _, side in crossing_ends], np.maximum(8.0, 4 * r_end))
             col_of = {(s_i, side): c for (_, s_i, side), c in zip(crossing_ends, all_cols)}
-    for cl, ends in ends_at.items():
-        if time.perf_counter() > deadline:
-            raise _Timeout
-        if len(ends) < 2:
-            continue
-        # Pairing cost of every two ends (i, j), as matrices: bending + ½ misalignment with the chord between
-        # the ends (+ the colour difference).
+
+    def pairing(ends: list[tuple[int, int]]) -> tuple[list[tuple[int, int]], float]:
+        """The cheapest pairing of these ends (indices into `ends`) and its cost: bending + ½ misalignment with
+        the chord between the ends (+ the colour difference) per pair, `unpaired_cost` per free end."""
         dirs = np.array([dir_of[e] for e in ends])
         tips = np.array([seg_pts[s_i][0] if side == 0 else seg_pts[s_i][-1] for s_i, side in ends])
         bend = (1.0 + dirs @ dirs.T) / 2.0
@@ -776,6 +782,30 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         cost[(seg_of[:, None] == seg_of[None, :]) & short[:, None]] = np.inf  # a segment's two ends, too short
         np.fill_diagonal(cost, np.inf)
         pairs = _best_pairing(cost, p.unpaired_cost, p.max_pair_cost, deadline)
+        total = sum(cost[i, j] for i, j in pairs) + p.unpaired_cost * (len(ends) - 2 * len(pairs))
+        return pairs, float(total)
+
+    for _, s_i in bridges:
+        ca, cb = (uf.find(c) for c in seg_end_cl[s_i])
+        if ca == cb or len(ends_at.get(ca, ())) < 2 or len(ends_at.get(cb, ())) < 2:
+            continue
+        joint = [e for e in ends_at[ca] + ends_at[cb] if e[0] != s_i]
+        if len(joint) > 8:
+            continue
+        if pairing(joint)[1] + p.unpaired_cost < pairing(ends_at[ca])[1] + pairing(ends_at[cb])[1]:
+            alive[s_i] = False
+            uf.union(ca, cb)
+            root = uf.find(ca)
+            merged_r[root] = max(merged_r[ca], merged_r[cb])
+            del ends_at[ca], ends_at[cb]
+            ends_at[root] = joint
+
+    for cl, ends in ends_at.items():
+        if time.perf_counter() > deadline:
+            raise _Timeout
+        if len(ends) < 2:
+            continue
+        pairs, _ = pairing(ends)
         if len(pairs) >= 2:
             crossings += 1
         for i, j in pairs:

@@ -89,6 +89,31 @@ def test_shallow_crossing_of_curved_cables():
         assert min(_dist_to_curve(inst.points[2:-2], c).max() for c in (c1, c2)) < 4.0
 
 
+@pytest.mark.parametrize("angle_deg", [15, 20, 25])
+def test_a_crossing_at_a_small_angle_is_one_crossing_not_two_ys(angle_deg):
+    # Two 11 px bands crossing at 15–25° overlap for 40–80 px: the skeleton forks into two Y's joined by a
+    # bridge several radii long. Pairing each Y on its own sends one cable into the other; merging the two
+    # Y's pairs the four arms straight through.
+    t = np.linspace(0, 1, 400)
+    a = np.deg2rad(angle_deg / 2)
+    c1 = np.stack([320 + (t - 0.5) * 500 * np.cos(a), 240 + (t - 0.5) * 500 * np.sin(a)], axis=1)
+    c2 = np.stack([320 + (t - 0.5) * 500 * np.cos(a), 240 - (t - 0.5) * 500 * np.sin(a)], axis=1)
+    mask = _draw([c1, c2], width=11)
+
+    def straight_through(res) -> bool:  # two instances, one on each line (within the overlap the mask cannot
+        if not res.ok or len(res.instances) != 2:  # tell the two apart: a few px off there)
+            return False
+        d = [[_dist_to_curve(i.points[2:-2], c) for c in (c1, c2)] for i in res.instances]
+        return any(all(d[i][k].mean() < 1.0 and d[i][k].max() < 6.0 for i, k in zip((0, 1), ks))
+                   for ks in ((0, 1), (1, 0)))
+
+    res = extract_instances(mask)
+    assert straight_through(res) and res.crossings == 1
+    assert all(i.length_px == pytest.approx(500, rel=0.03) for i in res.instances)
+    # The merge rule of short bridges alone (bridge_factor 0) sends one cable into the other or cuts it in two.
+    assert not straight_through(extract_instances(mask, params=DloParams(bridge_factor=0.0)))
+
+
 def test_colour_helps_at_a_crossing_but_is_optional():
     c1, c2 = _curve("diag1"), _curve("diag2")
     rgb = np.full((480, 640, 3), 230, np.uint8)
@@ -385,7 +410,7 @@ def test_a_mask_larger_than_the_reference_view_is_read_at_that_size_and_mapped_b
     # Two crossing cables drawn on a 1920×1440 mask (a 640×480 view at 3×, 27 px wide) with pin holes 6 px
     # across (2 px in the reference view, where they are filled). The stage works at 640×480 and reports
     # points, radius, length and spline in the big mask's px, centred on the true curves to the reference view's
-    # precision (1 px there, 3 px here). Read at full size, the same holes cut the cables into four pieces.
+    # precision (1 px there, 3 px here).
     s = 3.0
     curves = [(_curve(k) + 0.5) * s - 0.5 for k in ("diag1", "s")]
     m = _draw(curves, width=9 * s, shape=(1440, 1920))
@@ -410,7 +435,10 @@ def test_a_mask_larger_than_the_reference_view_is_read_at_that_size_and_mapped_b
         sorted(i.length_px / s for i in res.instances), rel=0.01)
     for rgb in ("photo.png", np.zeros((48, 64, 3), np.uint8), np.zeros((1440, 1920, 3), np.float32)):
         assert len(extract_instances(m, rgb).instances) == 2  # an image that cannot be used is left out
-    full_size = DloParams(reference_side_px=0, min_length_px=60 * s, seam_min_length_px=160 * s, knot_spacing_px=12 * s)
+    # Read at full size, each hole is a loop in the skeleton; with the merge rule of short bridges alone
+    # (bridge_factor 0) the cables come apart there.
+    full_size = DloParams(reference_side_px=0, min_length_px=60 * s, seam_min_length_px=160 * s, knot_spacing_px=12 * s,
+                          bridge_factor=0.0)
     assert len(extract_instances(m, params=full_size).instances) > 2
 
 
