@@ -65,6 +65,14 @@ class DloParams:
     colour_weight: float = 0.5  # weight of the Lab colour difference in the pairing cost (with an image)
     gap_factor: float = 5.0  # free ends closer than gap_factor·radius (+6 px) and aligned are bridged
     gap_max_angle_deg: float = 35.0
+    # With an image: free ends up to this far apart that face each other (each tangent within
+    # evidence_max_angle_deg of the line between them), of similar width and colour, are joined when the image
+    # shows a cable between them — the smooth curve through both ends differs from the surface on both sides
+    # along evidence_min_support of its length (a wire the segmenter saw only in pieces: pale insulation, a
+    # stripe, a crossing's shadow).
+    evidence_gap_px: float = 100.0
+    evidence_max_angle_deg: float = 30.0
+    evidence_min_support: float = 0.8
     knot_spacing_px: float = 12.0  # the spline's knots are about this far apart along the cable (its smoothing)
     subpixel: bool = True  # re-centre each path between the mask's edges (`centre_on_mask`) before its fit
     half_res_min_radius_px: float = 3.0  # skeletonise at half resolution when cables are at least this thick
@@ -216,6 +224,17 @@ def resample_polylines(lines: list[np.ndarray], spacing: float) -> tuple[np.ndar
     return out, m
 
 
+def _median_along(value: np.ndarray, lines: list[np.ndarray]) -> np.ndarray:
+    """Per polyline, the median of the image `value` at its points (rounded to pixels), all lines at once."""
+    h, w = value.shape[:2]
+    sizes = np.array([len(pl) for pl in lines])
+    xy = np.clip(np.round(np.concatenate(lines)).astype(int), 0, [w - 1, h - 1])
+    v = value[xy[:, 1], xy[:, 0]]
+    v = v[np.lexsort((v, np.repeat(np.arange(len(lines)), sizes)))]  # sorted within each line
+    first = np.cumsum(sizes) - sizes
+    return (v[first + (sizes - 1) // 2] + v[first + sizes // 2]) / 2.0
+
+
 def point_to_polyline(points: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(distance of each point (N×2) to the polyline (M×2, M ≥ 1), and whether its nearest point is one of the
     line's two ends approached from beyond, i.e. the point projects past an end; never for a one-point line)."""
@@ -294,7 +313,10 @@ def _end_colours(rgb: np.ndarray, lines: list[np.ndarray], at_start: list[bool],
     xy = np.clip(np.round(np.concatenate(lines)[idx]).astype(int), 0, [w - 1, h - 1])  # E×K×2
     lab = cv2.cvtColor(np.ascontiguousarray(rgb[xy[..., 1], xy[..., 0]]), cv2.COLOR_RGB2LAB).astype(np.float32)
     lab[j.repeat(len(lines), axis=0) >= k[:, None]] = np.nan  # past an end's own points
-    return np.nanmedian(lab, axis=1)
+    # The median of each end's k values: sorted (NaN last), the mean of the two middle ones (np.nanmedian, faster).
+    lab.sort(axis=1)
+    rows = np.arange(len(lines))
+    return (lab[rows, (k - 1) // 2] + lab[rows, k // 2]) / 2.0
 
 
 def _best_pairing(cost: np.ndarray, unpaired: float, max_cost: float, deadline: float) -> list[tuple[int, int]]:
@@ -561,7 +583,7 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
     if p.reference_side_px > 0 and max(h, w) != p.reference_side_px:
         k = max(h, w) / p.reference_side_px
         p = replace(p, min_length_px=p.min_length_px * k, seam_min_length_px=p.seam_min_length_px * k,
-                    knot_spacing_px=p.knot_spacing_px * k)
+                    knot_spacing_px=p.knot_spacing_px * k, evidence_gap_px=p.evidence_gap_px * k)
     frac = np.count_nonzero(m) / m.size
     if frac == 0.0:
         return DloResult.failure("no cable in the image (the mask is empty)")
@@ -849,6 +871,8 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     # radius (along a cable it is flat, so this adds nothing at the middle).
     dt_r = cv2.dilate(dt, np.ones((5, 5), np.uint8)) if half else dt
     polylines = _bridge_gaps(polylines, dt, dt_r, p, deadline)
+    if use_rgb and p.evidence_gap_px > 0:
+        polylines = _bridge_by_evidence(polylines, rgb, dt_r, p, deadline)
 
     # Each path: its ends trimmed and re-grown to the mask's edge.
     paths_r: list[tuple[np.ndarray, float]] = []
@@ -861,8 +885,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         # onto pixel corners, and rounding them would favour one side); the centring below, whose reach the
         # radius sets, then finds both edges.
         q, sizes = resample_polylines([pts for pts, _ in cands], 1.0)
-        xy = np.clip(np.round(q).astype(int), 0, [w - 1, h - 1])
-        radii = [float(np.median(v)) for v in np.split(dt_r[xy[:, 1], xy[:, 0]], np.cumsum(sizes)[:-1])]
+        radii = _median_along(dt_r, np.split(q, np.cumsum(sizes)[:-1])).tolist()
     for (pts, s_arc), r in zip(cands, radii):
         if time.perf_counter() > deadline:
             raise _Timeout
@@ -1020,14 +1043,10 @@ def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, dt_r: np.ndarray, 
     if len(polylines) < 2:
         return polylines
     cos_max = np.cos(np.radians(p.gap_max_angle_deg))
-    h, w = dt.shape
     lines: list[np.ndarray | None] = list(polylines)
 
     def ends_of(lis: list[int]) -> dict[int, list[tuple]]:
-        rs = []
-        for li in lis:
-            xy = np.clip(np.round(lines[li]).astype(int), 0, [w - 1, h - 1])
-            rs.append(float(np.median(dt_r[xy[:, 1], xy[:, 0]])))
+        rs = _median_along(dt_r, [lines[li] for li in lis]).tolist()
         r2 = np.repeat(rs, 2)
         dirs = _end_directions([lines[li] for li in lis for _ in (0, 1)], [True, False] * len(lis), skip=r2,
                                window=np.maximum(8.0, 4 * r2))
@@ -1079,6 +1098,93 @@ def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, dt_r: np.ndarray, 
         lines[lb] = None
         del ends[lb]
         ends[la] = ends_of([la])[la]
+    return [pl for pl in lines if pl is not None]
+
+
+def _hermite(a: np.ndarray, da: np.ndarray, b: np.ndarray, db: np.ndarray, step: float = 2.0) -> np.ndarray:
+    """Points every ~`step` px on the cubic from a (leaving along da) to b (arriving against db, b's outward
+    tangent), tangent lengths = the chord: the smooth continuation of two cable ends into each other."""
+    L = float(np.linalg.norm(b - a))
+    t = np.linspace(0.0, 1.0, max(3, int(np.ceil(L / step)) + 1))[:, None]
+    h00, h10, h01, h11 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t, -2 * t**3 + 3 * t**2, t**3 - t**2
+    return h00 * a + h10 * (da * L) + h01 * b + h11 * (-db * L)
+
+
+def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.ndarray, p: DloParams,
+                        deadline: float) -> list[np.ndarray]:
+    """Join free ends of different paths up to `evidence_gap_px` apart when the image shows a cable between
+    them (greedy, nearest first; see DloParams.evidence_*). The join is the smooth curve through both ends."""
+    if len(polylines) < 2:
+        return polylines
+    cos_max = np.cos(np.radians(p.evidence_max_angle_deg))
+    lines: list[np.ndarray | None] = list(polylines)
+    rejected: set[tuple] = set()
+
+    def ends_of(lis: list[int]) -> dict[int, list[tuple]]:
+        rs = _median_along(dt_r, [lines[li] for li in lis]).tolist()
+        r2 = np.repeat(rs, 2)
+        dirs = _end_directions([lines[li] for li in lis for _ in (0, 1)], [True, False] * len(lis), skip=r2,
+                               window=np.maximum(8.0, 4 * r2))
+        return {li: [(li, s, lines[li][0] if s else lines[li][-1], dirs[2 * k + (not s)], rs[k])
+                     for s in (True, False)] for k, li in enumerate(lis)}
+
+    colour: dict[tuple[int, bool], np.ndarray] = {}  # (line, at its start?) → Lab, for ends that need it
+
+    def colours_of(es: list[tuple]) -> np.ndarray:
+        todo = [e for e in es if (e[0], e[1]) not in colour]
+        if todo:
+            r = np.array([e[4] for e in todo])
+            for e, c in zip(todo, _end_colours(rgb, [lines[e[0]] for e in todo], [e[1] for e in todo],
+                                               np.maximum(8.0, 4 * r))):
+                colour[(e[0], e[1])] = c
+        return np.array([colour[(e[0], e[1])] for e in es])
+
+    ends = ends_of(list(range(len(lines))))
+    for _ in range(len(lines)):
+        if time.perf_counter() > deadline:
+            raise _Timeout
+        flat = [e for li in ends for e in ends[li]]
+        pts = np.array([e[2] for e in flat])
+        dirs = np.array([e[3] for e in flat])
+        rs = np.array([e[4] for e in flat])
+        line_of = np.array([e[0] for e in flat])
+        gap = pts[None, :] - pts[:, None]  # [a, b] = end b − end a
+        dmat = np.hypot(gap[..., 0], gap[..., 1])
+        u = gap / np.maximum(dmat, 1e-9)[..., None]
+        ok = np.triu((dmat <= p.evidence_gap_px) & (dmat >= 1.0), 1) & (line_of[:, None] != line_of[None, :])
+        # each end must point at the other; a cable keeps its width and its colour
+        ok &= ((u * dirs[:, None]).sum(-1) >= cos_max) & (-(u * dirs[None, :]).sum(-1) >= cos_max)
+        ok &= np.abs(rs[:, None] - rs[None, :]) <= 0.5 * np.maximum(rs[:, None], rs[None, :]) + 1.5
+        ia, ib = np.nonzero(ok)
+        if len(ia):
+            keep = np.linalg.norm(colours_of([flat[a] for a in ia]) - colours_of([flat[b] for b in ib]), axis=1) <= 30.0
+            ia, ib = ia[keep], ib[keep]
+        cands = sorted((float(dmat[a, b]), a, b) for a, b in zip(ia, ib)
+                       if (flat[a][0], flat[a][1], flat[b][0], flat[b][1]) not in rejected)
+        joined = False
+        for dist, a, b in cands:
+            la, sa, pa, da, ra = flat[a]
+            lb, sb, pb, db, rb = flat[b]
+            curve = _hermite(pa, da, pb, db)
+            # The sides are sampled clear of the cable itself even where its mask is only a stripe of it, and
+            # 2 px farther out: the curve's own position is uncertain by that much (ends of a skeleton).
+            probe = CableInstance(points=curve, radius_px=max(ra, rb, 4.5) + 2.0)
+            support, _ = contrast_support([probe], rgb, p.min_contrast)
+            if support[0] < p.evidence_min_support:
+                rejected.add((la, sa, lb, sb))
+                continue
+            first = lines[la] if not sa else lines[la][::-1]  # ends at the gap
+            second = lines[lb] if sb else lines[lb][::-1]  # starts at the gap
+            lines[la] = np.concatenate([first, curve[1:-1], second], axis=0)
+            lines[lb] = None
+            del ends[lb]
+            ends[la] = ends_of([la])[la]
+            for key in [k for k in colour if k[0] in (la, lb)]:
+                del colour[key]
+            joined = True
+            break
+        if not joined:
+            break
     return [pl for pl in lines if pl is not None]
 
 

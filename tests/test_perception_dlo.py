@@ -131,6 +131,38 @@ def test_a_gap_in_the_mask_is_bridged():
     assert res.ok and len(res.instances) == 1
 
 
+def test_a_long_gap_is_bridged_where_the_image_shows_the_cable_and_only_there():
+    # A segmenter that lost 70 px of a curved cable (pale insulation, a stripe): the mask has two pieces whose
+    # ends are far beyond the reach of a plain gap. The photo still shows the cable across the gap.
+    curve = _curve("arc")
+    rgb = np.full((480, 640, 3), (200, 190, 170), np.uint8)
+    cv2.polylines(rgb, [np.round(curve * 16).astype(np.int32).reshape(-1, 1, 2)], False, (60, 140, 60), 9,
+                  cv2.LINE_AA, 4)
+    mask = _draw([curve])
+    gap = (curve[:, 0] > 285) & (curve[:, 0] < 355)
+    for x, y in curve[gap]:
+        cv2.circle(mask, (int(round(x)), int(round(y))), 7, 0, -1)
+    two = extract_instances(mask)  # no image: no evidence
+    assert two.ok and len(two.instances) == 2
+    res = extract_instances(mask, rgb)
+    assert res.ok and len(res.instances) == 1
+    inst = res.instances[0]
+    d = _dist_to_curve(inst.points, curve)
+    assert d.mean() < 1.0 and d.max() < 3.0  # across the gap too: the join follows the cable's curve
+    assert inst.length_px == pytest.approx(np.linalg.norm(np.diff(curve, axis=0), axis=1).sum(), rel=0.03)
+    # Where the photo shows only the surface between the two ends, they stay two cables.
+    bare = rgb.copy()
+    for x, y in curve[gap]:
+        cv2.circle(bare, (int(round(x)), int(round(y))), 7, (200, 190, 170), -1)
+    assert len(extract_instances(mask, bare).instances) == 2
+    # … and so do two ends that face each other but differ in colour.
+    other = rgb.copy()
+    right = curve[:, 0] >= 320
+    cv2.polylines(other, [np.round(curve[right] * 16).astype(np.int32).reshape(-1, 1, 2)], False, (170, 40, 40), 9,
+                  cv2.LINE_AA, 4)
+    assert len(extract_instances(mask, other).instances) == 2
+
+
 def test_separate_cables_and_specks():
     m = _draw([_curve("arc")[:150], _curve("diag2")[250:]])
     m[10:13, 10:13] = 255  # a speck, not a cable
