@@ -73,6 +73,7 @@ class DloParams:
     evidence_gap_px: float = 100.0
     evidence_max_angle_deg: float = 30.0
     evidence_min_support: float = 0.8
+    evidence_max_colour: float = 60.0  # Lab distance of the two ends' colours (a two-tone wire shows either)
     knot_spacing_px: float = 12.0  # the spline's knots are about this far apart along the cable (its smoothing)
     subpixel: bool = True  # re-centre each path between the mask's edges (`centre_on_mask`) before its fit
     half_res_min_radius_px: float = 3.0  # skeletonise at half resolution when cables are at least this thick
@@ -1157,7 +1158,8 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
         ok &= np.abs(rs[:, None] - rs[None, :]) <= 0.5 * np.maximum(rs[:, None], rs[None, :]) + 1.5
         ia, ib = np.nonzero(ok)
         if len(ia):
-            keep = np.linalg.norm(colours_of([flat[a] for a in ia]) - colours_of([flat[b] for b in ib]), axis=1) <= 30.0
+            cdist = np.linalg.norm(colours_of([flat[a] for a in ia]) - colours_of([flat[b] for b in ib]), axis=1)
+            keep = cdist <= p.evidence_max_colour
             ia, ib = ia[keep], ib[keep]
         cands = sorted((float(dmat[a, b]), a, b) for a, b in zip(ia, ib)
                        if (flat[a][0], flat[a][1], flat[b][0], flat[b][1]) not in rejected)
