@@ -18,8 +18,10 @@ The method is our own mix of the skeleton-graph family summarised in notes/dlo_m
    when an image is given, the colour difference (Lab); an end may stay unpaired (a T: a cable ending at
    another). All pairings are enumerated for ≤ 8 ends (time-boxed), greedy beyond;
 5. segments chained through the pairs → one path per cable (loops allowed); free path ends that face each other
-   across a small gap (occlusion, a segmentation drop-out) are bridged; each end is extended along its
-   tangent to where the mask ends (the skeleton stops about one radius short of the real tip);
+   across a small gap (occlusion, a segmentation drop-out) are bridged; with the image, across a longer one
+   where the photo shows a cable between them, and each end walks on along what the photo still shows past
+   the mask (a stretch the segmenter lost); each end is extended along its tangent to where the mask ends
+   (the skeleton stops about one radius short of the real tip);
 6. each path re-centred between the mask's two edges every 3 px (`centre_on_mask`, sub-pixel), then a cubic
    least-squares B-spline (knots every `knot_spacing_px` ≈ 12 px) per path, parameterised by arc-length
    fraction; points resampled every `spacing_px` along it; paths that are not cables are dropped (too short,
@@ -74,6 +76,12 @@ class DloParams:
     evidence_max_angle_deg: float = 30.0
     evidence_min_support: float = 0.8
     evidence_max_colour: float = 60.0  # Lab distance of the two ends' colours (a two-tone wire shows either)
+    # With an image: each path end walks on past the mask while the photo shows a cable there (`_walk_ends`).
+    walk_max_px: float = 100.0
+    walk_step_px: float = 3.0
+    walk_contrast_factor: float = 1.5  # × min_contrast
+    walk_min_points: int = 4  # a walk adds nothing unless this many of its points past the mask are hits
+    walk_max_colour: float = 30.0  # Lab (L weighted 0.6) from the cable's colour at its end, for a point to count
     knot_spacing_px: float = 12.0  # the spline's knots are about this far apart along the cable (its smoothing)
     subpixel: bool = True  # re-centre each path between the mask's edges (`centre_on_mask`) before its fit
     half_res_min_radius_px: float = 3.0  # skeletonise at half resolution when cables are at least this thick
@@ -312,7 +320,8 @@ def _end_colours(rgb: np.ndarray, lines: list[np.ndarray], at_start: list[bool],
     jj = np.minimum(j, k[:, None] - 1)
     idx = offsets[:, None] + np.where(np.asarray(at_start, bool)[:, None], jj, n[:, None] - 1 - jj)
     xy = np.clip(np.round(np.concatenate(lines)[idx]).astype(int), 0, [w - 1, h - 1])  # E×K×2
-    lab = cv2.cvtColor(np.ascontiguousarray(rgb[xy[..., 1], xy[..., 0]]), cv2.COLOR_RGB2LAB).astype(np.float32)
+    px = np.ascontiguousarray(rgb[xy[..., 1], xy[..., 0]]).reshape(1, -1, 3)  # one row: OpenCV splits by rows
+    lab = cv2.cvtColor(px, cv2.COLOR_RGB2LAB).reshape(len(lines), K, 3).astype(np.float32)
     lab[j.repeat(len(lines), axis=0) >= k[:, None]] = np.nan  # past an end's own points
     # The median of each end's k values: sorted (NaN last), the mean of the two middle ones (np.nanmedian, faster).
     lab.sort(axis=1)
@@ -584,7 +593,8 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
     if p.reference_side_px > 0 and max(h, w) != p.reference_side_px:
         k = max(h, w) / p.reference_side_px
         p = replace(p, min_length_px=p.min_length_px * k, seam_min_length_px=p.seam_min_length_px * k,
-                    knot_spacing_px=p.knot_spacing_px * k, evidence_gap_px=p.evidence_gap_px * k)
+                    knot_spacing_px=p.knot_spacing_px * k, evidence_gap_px=p.evidence_gap_px * k,
+                    walk_max_px=p.walk_max_px * k)
     frac = np.count_nonzero(m) / m.size
     if frac == 0.0:
         return DloResult.failure("no cable in the image (the mask is empty)")
@@ -872,14 +882,28 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     # radius (along a cable it is flat, so this adds nothing at the middle).
     dt_r = cv2.dilate(dt, np.ones((5, 5), np.uint8)) if half else dt
     polylines = _bridge_gaps(polylines, dt, dt_r, p, deadline)
-    if use_rgb and p.evidence_gap_px > 0:
-        polylines = _bridge_by_evidence(polylines, rgb, dt_r, p, deadline)
+    walked = [0.0] * len(polylines)  # px each path gained by walking on past the mask (below)
+    if use_rgb and (p.evidence_gap_px > 0 or p.walk_max_px > 0):
+        # Gaps the photo shows a cable across are bridged; then every end walks on along what the photo still
+        # shows, and the ends that walked up to another piece are bridged to it.
+        known = None
+        if p.evidence_gap_px > 0:
+            polylines, known, _ = _bridge_by_evidence(polylines, rgb, dt_r, p, deadline)
+        if p.walk_max_px > 0 and polylines:
+            before = known or _path_ends(polylines, dt_r)
+            polylines, known, walked = _walk_ends(polylines, rgb, m, p, deadline, before)
+            moved = np.abs(known[0] - before[0]).sum(axis=1) > 0
+            if p.evidence_gap_px > 0 and moved.any():
+                polylines, _, walked = _bridge_by_evidence(polylines, rgb, dt_r, p, deadline, known,
+                                                           fresh=known[0][moved], walked=walked)
 
     # Each path: its ends trimmed and re-grown to the mask's edge.
     paths_r: list[tuple[np.ndarray, float]] = []
     arcs = [np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]) for pts in polylines]
     # far too short even after re-growing its ends: not worth a spline
-    cands = [(pts, s_arc) for pts, s_arc in zip(polylines, arcs) if s_arc[-1] >= 0.5 * p.min_length_px]
+    keep = [s_arc[-1] >= 0.5 * p.min_length_px for s_arc in arcs]
+    cands = [(pts, s_arc) for pts, s_arc, k in zip(polylines, arcs, keep) if k]
+    cand_walked = [wk for wk, k in zip(walked, keep) if k]  # a walk does not make a stub long enough
     radii = []
     if cands:
         # The radius: `dt_r` along each path every 1 px (at the raw points, half-resolution skeleton pixels map
@@ -917,8 +941,8 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     # A spline each; what is too short or runs along the frame is dropped.
     instances = []
     fits = _fit_splines([pts for pts, _ in paths_r], p.spacing_px, p.knot_spacing_px)
-    for (pts, r), (out, tck, length) in zip(paths_r, fits):
-        if length < p.min_length_px or len(out) < 2:
+    for (pts, r), (out, tck, length), wk in zip(paths_r, fits, cand_walked):
+        if length - wk < p.min_length_px or len(out) < 2:
             continue
         if _border_share(out, w, h, p.border_margin_px) > p.max_border_share:
             continue  # runs along the frame: an edge or vignetting, not a cable
@@ -994,7 +1018,6 @@ def contrast_support(instances: list[CableInstance], rgb: np.ndarray, min_contra
     both sides; a step edge (a table or a sheet of paper ending) or a shadow's border is one side, the other, or
     a blend of the two across the blurred transition. All cables are sampled at once.
     """
-    h, w = rgb.shape[:2]
     c = np.concatenate([inst.points for inst in instances])
     sizes = np.array([len(inst.points) for inst in instances])
     start = np.repeat(np.cumsum(sizes) - sizes, sizes)
@@ -1003,27 +1026,34 @@ def contrast_support(instances: list[CableInstance], rgb: np.ndarray, min_contra
     t = c[np.minimum(idx + 1, start + np.repeat(sizes, sizes) - 1)] - c[np.maximum(idx - 1, start)]
     t = t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
     nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
-    off = np.repeat([inst.radius_px + gap_px for inst in instances], sizes)[:, None]
-    n = len(c)
-    pts = np.concatenate([c, c + nrm * off, c - nrm * off])
-    xy = np.clip(np.round(pts).astype(int), 1, [w - 2, h - 2])
-    # 3×3 mean at the sample points only (the image is not filtered as a whole).
-    acc = np.zeros((len(xy), 3), np.float32)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            acc += rgb[xy[:, 1] + dy, xy[:, 0] + dx]
-    px = np.clip(acc / 9.0, 0, 255).astype(np.uint8)[:, None]
-    lab = cv2.cvtColor(px, cv2.COLOR_RGB2LAB)[:, 0].astype(np.float32) * np.float32([0.6, 1.0, 1.0])
-    centre, left, right = lab[:n], lab[n:2 * n], lab[2 * n:]
-    # Distance of the centre colour from the segment left–right in Lab: from both sides when they are alike,
-    # and ≈ 0 across a blurred step edge, whose middle is a mix of the two sides.
-    lr = right - left
-    u = np.clip(((centre - left) * lr).sum(axis=1) / np.maximum((lr * lr).sum(axis=1), 1e-6), 0.0, 1.0)
-    d = np.linalg.norm(centre - (left + u[:, None] * lr), axis=1)
+    off = np.repeat([inst.radius_px + gap_px for inst in instances], sizes)
+    d, alike, _ = _side_contrast(rgb, c, nrm, off, min_contrast)
     first = np.cumsum(sizes) - sizes
-    alike = np.linalg.norm(lr, axis=1) <= min_contrast
     return (np.add.reduceat((d > min_contrast).astype(np.float64), first) / sizes,
             np.add.reduceat(alike.astype(np.float64), first) / sizes)
+
+
+def _side_contrast(rgb: np.ndarray, centre: np.ndarray, normal: np.ndarray, off: np.ndarray,
+                   min_contrast: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """At points (N×2 px) with unit normals, the Lab distance (L weighted 0.6) of the 3×3-averaged colour at the
+    point from the segment between the colours `off` px to its left and right, whether those two are alike
+    (within `min_contrast`), and the point's own (weighted) Lab colour. The distance is the one from both sides when they are alike, ≈ 0 across a blurred
+    step edge, whose middle is a mix of the two sides. Only the sampled pixels are filtered and converted."""
+    h, w = rgb.shape[:2]
+    n = len(centre)
+    pts = np.concatenate([centre, centre + normal * off[:, None], centre - normal * off[:, None]])
+    xy = np.clip(np.round(pts).astype(int), 1, [w - 2, h - 2])
+    flat = np.ascontiguousarray(rgb).reshape(-1, 3)
+    lin = xy[:, 1] * w + xy[:, 0]
+    acc = flat.take(lin - w - 1, axis=0).astype(np.uint16)  # the 3×3 sum, from flat indices (the fastest way)
+    for o in (-w, -w + 1, -1, 0, 1, w - 1, w, w + 1):
+        acc += flat.take(lin + o, axis=0)
+    px = (acc / np.float32(9.0)).astype(np.uint8)[None]  # one row: OpenCV splits a conversion by rows
+    lab = cv2.cvtColor(px, cv2.COLOR_RGB2LAB)[0].astype(np.float32) * np.float32([0.6, 1.0, 1.0])
+    c, left, right = lab[:n], lab[n:2 * n], lab[2 * n:]
+    lr = right - left
+    u = np.clip(((c - left) * lr).sum(axis=1) / np.maximum((lr * lr).sum(axis=1), 1e-6), 0.0, 1.0)
+    return np.linalg.norm(c - (left + u[:, None] * lr), axis=1), np.linalg.norm(lr, axis=1) <= min_contrast, c
 
 
 def _empty_length(a: np.ndarray, b: np.ndarray, dt: np.ndarray) -> float:
@@ -1111,23 +1141,39 @@ def _hermite(a: np.ndarray, da: np.ndarray, b: np.ndarray, db: np.ndarray, step:
     return h00 * a + h10 * (da * L) + h01 * b + h11 * (-db * L)
 
 
+def _path_ends(lines: list[np.ndarray], dt_r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ends of paths as the evidence bridge and the walk read them: (2L×2 points, 2L×2 outward directions,
+    L radii), ends ordered (path 0's start, its end, path 1's start, …)."""
+    if not lines:
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
+    rs = _median_along(dt_r, lines)
+    r2 = np.repeat(rs, 2)
+    dirs = _end_directions([pl for pl in lines for _ in (0, 1)], [True, False] * len(lines), skip=r2,
+                           window=np.maximum(8.0, 4 * r2))
+    pos = np.array([pl[0] if s else pl[-1] for pl in lines for s in (True, False)], float)
+    return pos, np.asarray(dirs), rs
+
+
 def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.ndarray, p: DloParams,
-                        deadline: float) -> list[np.ndarray]:
+                        deadline: float, known: tuple | None = None, fresh: np.ndarray | None = None,
+                        walked: list[float] | None = None) -> tuple[list[np.ndarray], tuple, list[float]]:
     """Join free ends of different paths up to `evidence_gap_px` apart when the image shows a cable between
-    them (greedy, nearest first; see DloParams.evidence_*). The join is the smooth curve through both ends."""
+    them (greedy, nearest first; see DloParams.evidence_*). The join is the smooth curve through both ends.
+
+    known: the paths' `_path_ends`, when the caller has them; the result's are returned with the paths.
+    fresh: end points (F×2); if given, only pairs with one of these ends are tried (the others were before).
+    walked: per path, the length `_walk_ends` added to it (summed over a join; returned with the paths)."""
+    walked = list(walked) if walked is not None else [0.0] * len(polylines)
     if len(polylines) < 2:
-        return polylines
+        return polylines, known if known is not None else _path_ends(polylines, dt_r), walked
     cos_max = np.cos(np.radians(p.evidence_max_angle_deg))
     lines: list[np.ndarray | None] = list(polylines)
     rejected: set[tuple] = set()
 
-    def ends_of(lis: list[int]) -> dict[int, list[tuple]]:
-        rs = _median_along(dt_r, [lines[li] for li in lis]).tolist()
-        r2 = np.repeat(rs, 2)
-        dirs = _end_directions([lines[li] for li in lis for _ in (0, 1)], [True, False] * len(lis), skip=r2,
-                               window=np.maximum(8.0, 4 * r2))
-        return {li: [(li, s, lines[li][0] if s else lines[li][-1], dirs[2 * k + (not s)], rs[k])
-                     for s in (True, False)] for k, li in enumerate(lis)}
+    def ends_of(lis: list[int], info: tuple | None = None) -> dict[int, list[tuple]]:
+        pos, dirs, rs = info if info is not None else _path_ends([lines[li] for li in lis], dt_r)
+        return {li: [(li, s, pos[2 * k + (not s)], dirs[2 * k + (not s)], float(rs[k])) for s in (True, False)]
+                for k, li in enumerate(lis)}
 
     colour: dict[tuple[int, bool], np.ndarray] = {}  # (line, at its start?) → Lab, for ends that need it
 
@@ -1140,7 +1186,7 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
                 colour[(e[0], e[1])] = c
         return np.array([colour[(e[0], e[1])] for e in es])
 
-    ends = ends_of(list(range(len(lines))))
+    ends = ends_of(list(range(len(lines))), known)
     for _ in range(len(lines)):
         if time.perf_counter() > deadline:
             raise _Timeout
@@ -1153,6 +1199,9 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
         dmat = np.hypot(gap[..., 0], gap[..., 1])
         u = gap / np.maximum(dmat, 1e-9)[..., None]
         ok = np.triu((dmat <= p.evidence_gap_px) & (dmat >= 1.0), 1) & (line_of[:, None] != line_of[None, :])
+        if fresh is not None:
+            new = (np.abs(pts[:, None, :] - fresh[None]).sum(axis=-1) < 1e-9).any(axis=1)
+            ok &= new[:, None] | new[None, :]
         # each end must point at the other; a cable keeps its width and its colour
         ok &= ((u * dirs[:, None]).sum(-1) >= cos_max) & (-(u * dirs[None, :]).sum(-1) >= cos_max)
         ok &= np.abs(rs[:, None] - rs[None, :]) <= 0.5 * np.maximum(rs[:, None], rs[None, :]) + 1.5
@@ -1179,6 +1228,7 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
             second = lines[lb] if sb else lines[lb][::-1]  # starts at the gap
             lines[la] = np.concatenate([first, curve[1:-1], second], axis=0)
             lines[lb] = None
+            walked[la] += walked[lb]
             del ends[lb]
             ends[la] = ends_of([la])[la]
             for key in [k for k in colour if k[0] in (la, lb)]:
@@ -1187,7 +1237,114 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
             break
         if not joined:
             break
-    return [pl for pl in lines if pl is not None]
+    alive = [li for li, pl in enumerate(lines) if pl is not None]
+    info = (np.array([ends[li][s][2] for li in alive for s in (0, 1)]),
+            np.array([ends[li][s][3] for li in alive for s in (0, 1)]), np.array([ends[li][0][4] for li in alive]))
+    return [lines[li] for li in alive], info, [walked[li] for li in alive]
+
+
+def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: DloParams, deadline: float,
+               known: tuple) -> tuple[list[np.ndarray], tuple, list[float]]:
+    """Extend path ends past the mask along the cable the photo still shows (a segmenter that lost a pale
+    stretch or a wire's last centimetres). Each move looks `walk_step_px` × 1 … 5 ahead along three headings
+    (the last, ±12°) and takes the heading whose five points differ most from the surface on both sides
+    (`_side_contrast`); a point counts when its colour is within `walk_max_colour` of the cable's at its end and
+    it differs from both sides by more than walk_contrast_factor·min_contrast and by half what the cable's last
+    12 px do; two misses in a row end the walk at the last hit, and a walk with fewer than `walk_min_points`
+    counted points past the mask adds nothing (a real tip's blurred edge). A walk also ends at the image's edge, where it reaches the
+    mask (another cable, or a piece the evidence bridge may join) and after `walk_max_px`. Only paths at least
+    `min_length_px` long walk: a stub is not made a cable by walking along an edge or a ferrule. All ends walk
+    together. known: the paths' `_path_ends`; returned updated (a walked end: its last point and heading), with
+    the length each path gained."""
+    if not polylines:
+        return polylines, known, []
+    h, w = m.shape
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(np.concatenate(polylines), axis=0), axis=1))])
+    sizes = np.array([len(pl) for pl in polylines])
+    first = np.cumsum(sizes) - sizes
+    length = arc[first + sizes - 1] - arc[first]
+    active = np.repeat(length >= p.min_length_px, 2)
+    if not active.any():
+        return polylines, known, [0.0] * len(polylines)
+    n_ends = len(active)
+    start_pos, start_dir, rs = known
+    r2 = np.repeat(rs, 2)
+    pos, heading = start_pos.copy(), start_dir.copy()
+    off = np.maximum(r2, 4.5) + 2.0 + 2.5  # sides clear of the cable, as the evidence bridge's probe
+    turn = np.radians([-12.0, 0.0, 12.0])
+    n_turn = len(turn)
+    cos_t, sin_t = np.cos(turn), np.sin(turn)
+    n_ahead = 5  # points per move, each heading's points on a straight line
+    ahead = p.walk_step_px * np.arange(1, n_ahead + 1)
+    # A point counts when it differs from both sides by more than walk_contrast_factor·min_contrast and by at
+    # least half as much as the cable itself does over its last 12 px (texture beside a cable is weaker).
+    back = np.array([pl[min(k, len(pl) - 1)] if s else pl[max(len(pl) - 1 - k, 0)]
+                     for pl in polylines for s in (True, False) for k in (4, 8, 12)])
+    tang = np.repeat(-start_dir, 3, axis=0)
+    own, _, own_lab = _side_contrast(rgb, back, np.stack([-tang[:, 1], tang[:, 0]], axis=1), np.repeat(off, 3),
+                                     p.min_contrast)
+    threshold = np.maximum(p.walk_contrast_factor * p.min_contrast, 0.5 * np.median(own.reshape(-1, 3), axis=1))
+    colour = own_lab.reshape(-1, 3, 3).mean(axis=1)  # the cable's colour at its end: a walk keeps to it
+    n_moves = int(np.ceil(p.walk_max_px / ahead[-1]))
+    walked = np.zeros((n_ends, n_ahead * n_moves, 2))
+    beyond = np.zeros((n_ends, n_ahead * n_moves), bool)  # a walked point off the mask (what the walk adds)
+    counted = np.zeros((n_ends, n_ahead * n_moves), bool)  # … that differs from the surface (a hit)
+    n_walked = np.zeros(n_ends, int)
+    kept = np.zeros(n_ends, int)  # walked points up to the last hit
+    misses = np.zeros(n_ends, int)
+    for _ in range(n_moves):
+        idx = np.nonzero(active)[0]
+        if not len(idx):
+            break
+        if time.perf_counter() > deadline:
+            raise _Timeout
+        d = heading[idx]
+        dk = np.stack([d[:, :1] * cos_t - d[:, 1:] * sin_t, d[:, :1] * sin_t + d[:, 1:] * cos_t], axis=-1)  # E×n_turn×2
+        q = pos[idx, None, None, :] + ahead[None, None, :, None] * dk[:, :, None, :]  # E×n_turn×n_ahead×2
+        nrm = np.broadcast_to(np.stack([-dk[..., 1], dk[..., 0]], axis=-1)[:, :, None, :], q.shape)
+        contrast, _, lab = _side_contrast(rgb, q.reshape(-1, 2), nrm.reshape(-1, 2),
+                                          np.repeat(off[idx], n_turn * n_ahead), p.min_contrast)
+        same = np.linalg.norm(lab.reshape(-1, n_turn, n_ahead, 3) - colour[idx, None, None], axis=-1) <= p.walk_max_colour
+        contrast = np.where(same, contrast.reshape(-1, n_turn, n_ahead), 0.0)
+        best = contrast.mean(axis=2).argmax(axis=1)
+        rows = np.arange(len(idx))
+        qb, cb = q[rows, best], contrast[rows, best]  # E×n_ahead×2, E×n_ahead
+        xi = np.round(qb).astype(int)
+        outside = (xi[..., 0] < 1) | (xi[..., 1] < 1) | (xi[..., 0] > w - 2) | (xi[..., 1] > h - 2)
+        xi = np.clip(xi, 0, [w - 1, h - 1])
+        # The mask stops a walk once it is clear of its own end (the skeleton ends about a radius inside it).
+        travel = (n_walked[idx, None] + np.arange(1, n_ahead + 1)) * p.walk_step_px
+        on_mask = m[xi[..., 1], xi[..., 0]]
+        stop = outside | (on_mask & (travel > r2[idx, None] + 3.0))
+        # The three points in order: a point is taken unless it or one before it stops the walk (a stop, or a
+        # second miss in a row — counting a miss left from the last move).
+        hit = cb > threshold[idx, None]
+        second_miss = ~hit & np.concatenate([(misses[idx] >= 1)[:, None], ~hit[:, :-1]], axis=1)
+        taken = np.logical_and.accumulate(~(stop | second_miss), axis=1)
+        ee, jj = np.nonzero(taken)
+        walked[idx[ee], n_walked[idx[ee]] + jj] = qb[ee, jj]
+        beyond[idx[ee], n_walked[idx[ee]] + jj] = ~on_mask[ee, jj]
+        counted[idx[ee], n_walked[idx[ee]] + jj] = hit[ee, jj]
+        good = taken & hit
+        has = good.any(axis=1)
+        kept[idx[has]] = n_walked[idx[has]] + n_ahead - np.argmax(good[has, ::-1], axis=1)
+        n_walked[idx] += taken.sum(axis=1)
+        misses[idx] = ~hit[:, -1]
+        active[idx[~taken.all(axis=1)]] = False
+        pos[idx], heading[idx] = qb[:, -1], dk[rows, best]
+    # A walk must go on past the mask for a while: the first px past a cable's real end still show some of it
+    # (its blurred edge), and a walk of one or two points there would only overshoot the tip.
+    upto = np.arange(beyond.shape[1]) < kept[:, None]
+    kept[(beyond & counted & upto).sum(axis=1) < p.walk_min_points] = 0
+    out = []
+    for i, pl in enumerate(polylines):
+        head, tail = walked[2 * i, :kept[2 * i]], walked[2 * i + 1, :kept[2 * i + 1]]
+        out.append(np.concatenate([head[::-1], pl, tail], axis=0) if len(head) or len(tail) else pl)
+    moved = kept > 0
+    end_pos = np.where(moved[:, None], walked[np.arange(n_ends), np.maximum(kept - 1, 0)], start_pos)
+    gained = ((beyond & (np.arange(beyond.shape[1]) < kept[:, None])).sum(axis=1) * p.walk_step_px)
+    gained = gained.reshape(-1, 2).sum(axis=1)
+    return out, (end_pos, np.where(moved[:, None], heading, start_dir), rs), gained.tolist()
 
 
 def support_mask(instances: list[CableInstance], shape: tuple[int, int], margin_px: float = 3.0) -> np.ndarray:

@@ -163,6 +163,40 @@ def test_a_long_gap_is_bridged_where_the_image_shows_the_cable_and_only_there():
     assert len(extract_instances(mask, other).instances) == 2
 
 
+def test_an_end_the_segmenter_lost_is_followed_on_the_photo_as_far_as_the_cable_goes():
+    # The mask stops 80 px short of the cable's real end (its last stretch pale in the segmenter's eyes);
+    # the photo shows the cable to its end, and beyond it only the surface.
+    curve = _curve("arc")
+    rgb = np.full((480, 640, 3), (200, 190, 170), np.uint8)
+    cv2.polylines(rgb, [np.round(curve * 16).astype(np.int32).reshape(-1, 1, 2)], False, (60, 140, 60), 9,
+                  cv2.LINE_AA, 4)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+    seen = curve[arc <= arc[-1] - 80]
+    mask = _draw([seen])
+    short = extract_instances(mask)
+    assert np.linalg.norm(short.instances[0].endpoints - curve[-1], axis=1).min() > 70
+    res = extract_instances(mask, rgb)
+    assert res.ok and len(res.instances) == 1
+    inst = res.instances[0]
+    assert np.linalg.norm(inst.endpoints - curve[-1], axis=1).min() < 6.0  # the real end, not the mask's
+    assert np.linalg.norm(inst.endpoints - curve[0], axis=1).min() < 6.0  # the other end did not walk on
+    assert _dist_to_curve(inst.points, curve).max() < 3.0
+    assert inst.length_px == pytest.approx(arc[-1], rel=0.03)
+    # Where the mask stops at the cable's real end and a line of another colour goes on (a ridge of a textured
+    # surface, a seam), the walk does not follow it.
+    done = _draw([curve])
+    tangent = (curve[-1] - curve[-5]) / np.linalg.norm(curve[-1] - curve[-5])
+    ridge = curve[-1] + np.arange(0, 90.0)[:, None] * tangent  # straight on from the tip
+    textured = rgb.copy()
+    cv2.polylines(textured, [np.round(ridge[3:] * 16).astype(np.int32).reshape(-1, 1, 2)], False, (110, 70, 40), 5,
+                  cv2.LINE_AA, 4)
+    end = extract_instances(done, textured).instances[0]
+    assert np.linalg.norm(end.endpoints - curve[-1], axis=1).min() < 4.0
+    # A short piece (under min_length_px) does not walk: a stub is not made a cable by what lies beyond it.
+    stub = _draw([curve[arc <= 50]])
+    assert not extract_instances(stub, rgb).ok
+
+
 def test_separate_cables_and_specks():
     m = _draw([_curve("arc")[:150], _curve("diag2")[250:]])
     m[10:13, 10:13] = 255  # a speck, not a cable
@@ -197,8 +231,11 @@ def test_noisy_masks_never_crash_and_stay_fast():
         if i % 3 == 0:
             blobs = cv2.GaussianBlur(rng.random(m.shape).astype(np.float32), (0, 0), 4)
             m[blobs > np.quantile(blobs, 0.9)] = 255
+        # Every other mask comes with a photo of noise, where the image checks (bridges, walks) find evidence
+        # everywhere.
+        rgb = rng.integers(0, 256, (*m.shape, 3), dtype=np.uint8) if i % 2 else None
         t0 = time.perf_counter()
-        res = extract_instances(m)
+        res = extract_instances(m, rgb)
         assert time.perf_counter() - t0 < 5.0  # generous: the machine is shared; the budget is 0.5 s
         assert res.ok or res.reason
 
@@ -217,7 +254,11 @@ def test_random_masks_of_specks_lines_and_discs_never_crash():
                 cv2.line(m, a, b, 255, int(rng.integers(1, 9)))
             else:
                 m[rng.random(m.shape) > 0.97] = 255
-        res = extract_instances(m)
+        rgb = None
+        if i % 2:  # a photo too: noise, or the mask itself drawn on a plain surface
+            rgb = (rng.integers(0, 256, (*m.shape, 3), dtype=np.uint8) if i % 4 == 1
+                   else np.where(m[..., None] > 0, 40, 210).astype(np.uint8).repeat(3, axis=2))
+        res = extract_instances(m, rgb)
         assert res.ok or res.reason, i
 
 
