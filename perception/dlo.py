@@ -1037,8 +1037,9 @@ def _side_contrast(rgb: np.ndarray, centre: np.ndarray, normal: np.ndarray, off:
                    min_contrast: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """At points (N×2 px) with unit normals, the Lab distance (L weighted 0.6) of the 3×3-averaged colour at the
     point from the segment between the colours `off` px to its left and right, whether those two are alike
-    (within `min_contrast`), and the point's own (weighted) Lab colour. The distance is the one from both sides when they are alike, ≈ 0 across a blurred
-    step edge, whose middle is a mix of the two sides. Only the sampled pixels are filtered and converted."""
+    (within `min_contrast`), and the point's own (weighted) Lab colour. The distance is the one from both sides
+    when they are alike, ≈ 0 across a blurred step edge, whose middle is a mix of the two sides. Only the
+    sampled pixels are filtered and converted."""
     h, w = rgb.shape[:2]
     n = len(centre)
     pts = np.concatenate([centre, centre + normal * off[:, None], centre - normal * off[:, None]])
@@ -1076,21 +1077,11 @@ def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, dt_r: np.ndarray, 
     cos_max = np.cos(np.radians(p.gap_max_angle_deg))
     lines: list[np.ndarray | None] = list(polylines)
 
-    def ends_of(lis: list[int]) -> dict[int, list[tuple]]:
-        rs = _median_along(dt_r, [lines[li] for li in lis]).tolist()
-        r2 = np.repeat(rs, 2)
-        dirs = _end_directions([lines[li] for li in lis for _ in (0, 1)], [True, False] * len(lis), skip=r2,
-                               window=np.maximum(8.0, 4 * r2))
-        return {li: [(li, at_start, lines[li][0] if at_start else lines[li][-1], dirs[2 * k + (not at_start)], rs[k])
-                     for at_start in (True, False)] for k, li in enumerate(lis)}
-
-    ends = ends_of(list(range(len(lines))))
+    ends = _end_records(lines, list(range(len(lines))), dt_r)
     for _ in range(len(lines)):
         if time.perf_counter() > deadline:
             raise _Timeout
-        flat = [e for li in ends for e in ends[li]]
-        pts = np.array([e[2] for e in flat])
-        rs = np.array([e[4] for e in flat])
+        flat, pts, _, rs = _flat_ends(ends)
         dmat = np.linalg.norm(pts[:, None] - pts[None], axis=2)
         reach = p.gap_factor * np.maximum(rs[:, None], rs[None]) + 6
         best = None
@@ -1128,7 +1119,7 @@ def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, dt_r: np.ndarray, 
         lines[la] = np.concatenate([first, second], axis=0)
         lines[lb] = None
         del ends[lb]
-        ends[la] = ends_of([la])[la]
+        ends[la] = _end_records(lines, [la], dt_r)[la]
     return [pl for pl in lines if pl is not None]
 
 
@@ -1154,6 +1145,20 @@ def _path_ends(lines: list[np.ndarray], dt_r: np.ndarray) -> tuple[np.ndarray, n
     return pos, np.asarray(dirs), rs
 
 
+def _end_records(lines: list, lis: list[int], dt_r: np.ndarray, info: tuple | None = None) -> dict[int, list[tuple]]:
+    """Per path index in `lis`, its two ends as (path, at its start?, point, outward direction, path radius)
+    from `_path_ends` (or `info`, the same for these paths when the caller has it)."""
+    pos, dirs, rs = info if info is not None else _path_ends([lines[li] for li in lis], dt_r)
+    return {li: [(li, s, pos[2 * k + (not s)], dirs[2 * k + (not s)], float(rs[k])) for s in (True, False)]
+            for k, li in enumerate(lis)}
+
+
+def _flat_ends(ends: dict[int, list[tuple]]) -> tuple[list[tuple], np.ndarray, np.ndarray, np.ndarray]:
+    """`_end_records` as one list, with their points, directions and radii as arrays."""
+    flat = [e for li in ends for e in ends[li]]
+    return flat, np.array([e[2] for e in flat]), np.array([e[3] for e in flat]), np.array([e[4] for e in flat])
+
+
 def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.ndarray, p: DloParams,
                         deadline: float, known: tuple | None = None, fresh: np.ndarray | None = None,
                         walked: list[float] | None = None) -> tuple[list[np.ndarray], tuple, list[float]]:
@@ -1170,11 +1175,6 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
     lines: list[np.ndarray | None] = list(polylines)
     rejected: set[tuple] = set()
 
-    def ends_of(lis: list[int], info: tuple | None = None) -> dict[int, list[tuple]]:
-        pos, dirs, rs = info if info is not None else _path_ends([lines[li] for li in lis], dt_r)
-        return {li: [(li, s, pos[2 * k + (not s)], dirs[2 * k + (not s)], float(rs[k])) for s in (True, False)]
-                for k, li in enumerate(lis)}
-
     colour: dict[tuple[int, bool], np.ndarray] = {}  # (line, at its start?) → Lab, for ends that need it
 
     def colours_of(es: list[tuple]) -> np.ndarray:
@@ -1186,14 +1186,11 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
                 colour[(e[0], e[1])] = c
         return np.array([colour[(e[0], e[1])] for e in es])
 
-    ends = ends_of(list(range(len(lines))), known)
+    ends = _end_records(lines, list(range(len(lines))), dt_r, known)
     for _ in range(len(lines)):
         if time.perf_counter() > deadline:
             raise _Timeout
-        flat = [e for li in ends for e in ends[li]]
-        pts = np.array([e[2] for e in flat])
-        dirs = np.array([e[3] for e in flat])
-        rs = np.array([e[4] for e in flat])
+        flat, pts, dirs, rs = _flat_ends(ends)
         line_of = np.array([e[0] for e in flat])
         gap = pts[None, :] - pts[:, None]  # [a, b] = end b − end a
         dmat = np.hypot(gap[..., 0], gap[..., 1])
@@ -1230,7 +1227,7 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
             lines[lb] = None
             walked[la] += walked[lb]
             del ends[lb]
-            ends[la] = ends_of([la])[la]
+            ends[la] = _end_records(lines, [la], dt_r)[la]
             for key in [k for k in colour if k[0] in (la, lb)]:
                 del colour[key]
             joined = True
@@ -1251,11 +1248,11 @@ def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: D
     (`_side_contrast`); a point counts when its colour is within `walk_max_colour` of the cable's at its end and
     it differs from both sides by more than walk_contrast_factor·min_contrast and by half what the cable's last
     12 px do; two misses in a row end the walk at the last hit, and a walk with fewer than `walk_min_points`
-    counted points past the mask adds nothing (a real tip's blurred edge). A walk also ends at the image's edge, where it reaches the
-    mask (another cable, or a piece the evidence bridge may join) and after `walk_max_px`. Only paths at least
-    `min_length_px` long walk: a stub is not made a cable by walking along an edge or a ferrule. All ends walk
-    together. known: the paths' `_path_ends`; returned updated (a walked end: its last point and heading), with
-    the length each path gained."""
+    counted points past the mask adds nothing (a real tip's blurred edge). A walk also ends at the image's
+    edge, where it reaches the mask (another cable, or a piece the evidence bridge may join) and after
+    `walk_max_px`. Only paths at least `min_length_px` long walk: a stub is not made a cable by walking along an
+    edge or a ferrule. All ends walk together. known: the paths' `_path_ends`; returned updated (a walked end:
+    its last point and heading), with the length each path gained."""
     if not polylines:
         return polylines, known, []
     h, w = m.shape
@@ -1299,12 +1296,13 @@ def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: D
         if time.perf_counter() > deadline:
             raise _Timeout
         d = heading[idx]
-        dk = np.stack([d[:, :1] * cos_t - d[:, 1:] * sin_t, d[:, :1] * sin_t + d[:, 1:] * cos_t], axis=-1)  # E×n_turn×2
+        dk = np.stack([d[:, :1] * cos_t - d[:, 1:] * sin_t, d[:, :1] * sin_t + d[:, 1:] * cos_t], axis=-1)
         q = pos[idx, None, None, :] + ahead[None, None, :, None] * dk[:, :, None, :]  # E×n_turn×n_ahead×2
         nrm = np.broadcast_to(np.stack([-dk[..., 1], dk[..., 0]], axis=-1)[:, :, None, :], q.shape)
         contrast, _, lab = _side_contrast(rgb, q.reshape(-1, 2), nrm.reshape(-1, 2),
                                           np.repeat(off[idx], n_turn * n_ahead), p.min_contrast)
-        same = np.linalg.norm(lab.reshape(-1, n_turn, n_ahead, 3) - colour[idx, None, None], axis=-1) <= p.walk_max_colour
+        same = np.linalg.norm(lab.reshape(-1, n_turn, n_ahead, 3) - colour[idx, None, None], axis=-1)
+        same = same <= p.walk_max_colour
         contrast = np.where(same, contrast.reshape(-1, n_turn, n_ahead), 0.0)
         best = contrast.mean(axis=2).argmax(axis=1)
         rows = np.arange(len(idx))
