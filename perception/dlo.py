@@ -1173,7 +1173,8 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
         return polylines, known if known is not None else _path_ends(polylines, dt_r), walked
     cos_max = np.cos(np.radians(p.evidence_max_angle_deg))
     lines: list[np.ndarray | None] = list(polylines)
-    rejected: set[tuple] = set()
+    rejected: set[tuple] = set()  # pairs of end points whose curve the photo did not support (points stay put
+    # through joins, where a path's index and side may come to name another end)
 
     colour: dict[tuple[int, bool], np.ndarray] = {}  # (line, at its start?) → Lab, for ends that need it
 
@@ -1208,7 +1209,7 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
             keep = cdist <= p.evidence_max_colour
             ia, ib = ia[keep], ib[keep]
         cands = sorted((float(dmat[a, b]), a, b) for a, b in zip(ia, ib)
-                       if (flat[a][0], flat[a][1], flat[b][0], flat[b][1]) not in rejected)
+                       if (tuple(pts[a]), tuple(pts[b])) not in rejected)
         joined = False
         for dist, a, b in cands:
             la, sa, pa, da, ra = flat[a]
@@ -1219,7 +1220,7 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
             probe = CableInstance(points=curve, radius_px=max(ra, rb, 4.5) + 2.0)
             support, _ = contrast_support([probe], rgb, p.min_contrast)
             if support[0] < p.evidence_min_support:
-                rejected.add((la, sa, lb, sb))
+                rejected.add((tuple(pa), tuple(pb)))
                 continue
             first = lines[la] if not sa else lines[la][::-1]  # ends at the gap
             second = lines[lb] if sb else lines[lb][::-1]  # starts at the gap
@@ -1314,7 +1315,7 @@ def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: D
         travel = (n_walked[idx, None] + np.arange(1, n_ahead + 1)) * p.walk_step_px
         on_mask = m[xi[..., 1], xi[..., 0]]
         stop = outside | (on_mask & (travel > r2[idx, None] + 3.0))
-        # The three points in order: a point is taken unless it or one before it stops the walk (a stop, or a
+        # The move's points in order: a point is taken unless it or one before it stops the walk (a stop, or a
         # second miss in a row — counting a miss left from the last move).
         hit = cb > threshold[idx, None]
         second_miss = ~hit & np.concatenate([(misses[idx] >= 1)[:, None], ~hit[:, :-1]], axis=1)
