@@ -588,6 +588,9 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
         return DloResult.failure(reason)
     m = _as_bool(mask)
     h, w = m.shape
+    # An image that cannot be read beside this mask (another size, not 8-bit RGB) is left out, here, once.
+    if not (isinstance(rgb, np.ndarray) and rgb.shape == (h, w, 3) and rgb.dtype == np.uint8):
+        rgb = None
     if p.reference_side_px > 0 and max(h, w) > p.reference_side_px:
         return _extract_downscaled(m, rgb, p, t0)
     if p.reference_side_px > 0 and max(h, w) != p.reference_side_px:
@@ -618,9 +621,7 @@ def _extract_downscaled(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, t0:
     s = p.reference_side_px / max(h, w)
     sw, sh = max(8, int(round(w * s))), max(8, int(round(h * s)))
     small = cv2.resize(m.astype(np.uint8) * np.uint8(255), (sw, sh), interpolation=cv2.INTER_AREA) > 127
-    rgb_small = None
-    if isinstance(rgb, np.ndarray) and rgb.ndim == 3 and rgb.shape[:2] == (h, w) and rgb.dtype == np.uint8:
-        rgb_small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA)
+    rgb_small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA) if rgb is not None else None
     res = extract_instances(small, rgb_small, replace(p, time_budget_ms=max(
         1.0, p.time_budget_ms - (time.perf_counter() - t0) * 1e3)))
     fx, fy = w / sw, h / sh
@@ -768,7 +769,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
             if cl >= 0:
                 ends_at.setdefault(uf.find(cl), []).append((s_i, side))
 
-    use_rgb = rgb is not None and isinstance(rgb, np.ndarray) and rgb.shape[:2] == (h, w) and rgb.dtype == np.uint8
+    use_rgb = rgb is not None  # extract_instances left out an image it cannot use
 
     merged_r: dict[int, float] = {}  # merged cluster → its largest junction radius
     for c in range(n_j):

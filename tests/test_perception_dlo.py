@@ -123,6 +123,19 @@ def test_colour_helps_at_a_crossing_but_is_optional():
     assert res.ok and len(res.instances) == 2
 
 
+@pytest.mark.parametrize("shape", [(480, 640), (480, 640, 4), (480, 640, 1)])
+def test_an_image_that_is_not_8_bit_rgb_is_left_out(shape):
+    # A grey or RGBA image of the mask's size cannot be read as colour: the instances are those of the mask alone
+    # (a grey one used to crash the crossing colours, an RGBA one to drop every cable).
+    c1, c2 = _curve("diag1"), _curve("diag2")
+    mask = _draw([c1, c2])
+    alone = extract_instances(mask)
+    res = extract_instances(mask, np.full(shape, 128, np.uint8))
+    assert res.ok and len(res.instances) == len(alone.instances) == 2
+    for a, b in zip(res.instances, alone.instances):
+        np.testing.assert_allclose(a.points, b.points)
+
+
 def test_a_gap_in_the_mask_is_bridged():
     curve = _curve("s")
     m = _draw([curve])
