@@ -1335,15 +1335,15 @@ def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: D
     # A walk must go on past the mask for a while: the first px past a cable's real end still show some of it
     # (its blurred edge), and a walk of one or two points there would only overshoot the tip.
     upto = np.arange(beyond.shape[1]) < kept[:, None]
-    kept[(beyond & counted & upto).sum(axis=1) < p.walk_min_points] = 0
+    short = (beyond & counted & upto).sum(axis=1) < p.walk_min_points
+    kept[short], upto[short] = 0, False
     out = []
     for i, pl in enumerate(polylines):
         head, tail = walked[2 * i, :kept[2 * i]], walked[2 * i + 1, :kept[2 * i + 1]]
         out.append(np.concatenate([head[::-1], pl, tail], axis=0) if len(head) or len(tail) else pl)
     moved = kept > 0
     end_pos = np.where(moved[:, None], walked[np.arange(n_ends), np.maximum(kept - 1, 0)], start_pos)
-    gained = ((beyond & (np.arange(beyond.shape[1]) < kept[:, None])).sum(axis=1) * p.walk_step_px)
-    gained = gained.reshape(-1, 2).sum(axis=1)
+    gained = ((beyond & upto).sum(axis=1) * p.walk_step_px).reshape(-1, 2).sum(axis=1)
     return out, (end_pos, np.where(moved[:, None], heading, start_dir), rs), gained.tolist()
 
 
