@@ -519,15 +519,12 @@ def bench_speed(segmenter, limit=30):
             perceive_dlo(items[0][1], segmenter=segmenter)
         rows += pipeline_rows("learned", threads, segmenter=segmenter)
     torch.set_num_threads(1)
-    # auto (the CLI's default): the dev photos all stay classical; on the procedural scenes it hands to the
-    # network, the classical run comes first and both are paid
-    auto = [perceive_dlo(rgb, segmenter=segmenter, method="auto") for _, rgb, _, _ in items]
-    rows.append(("full pipeline (auto, dev photos)", 1, [r.elapsed_ms["total"] for r in auto]))
-    handed = [r for r in (perceive_dlo(rgb, segmenter=segmenter, method="auto")
-                          for rgb, _, _ in procedural_scenes(limit)) if r.segmenter == "learned"]
-    if handed:
-        rows.append((f"full pipeline (auto, {len(handed)} procedural scenes handed to the network)", 1,
-                     [r.elapsed_ms["total"] for r in handed]))
+    # auto (the CLI's default): classical alone where its cables explain its foreground (most dev photos);
+    # elsewhere both segmenters run and both are paid (most procedural scenes)
+    for label, frames in (("dev photos", [rgb for _, rgb, _, _ in items]),
+                          ("procedural scenes", [rgb for rgb, _, _ in procedural_scenes(limit)])):
+        results = [perceive_dlo(rgb, segmenter=segmenter, method="auto") for rgb in frames]
+        rows.append((f"full pipeline (auto, {label})", 1, [r.elapsed_ms["total"] for r in results]))
     load = os.getloadavg()[0]
     t = Table(title=f"speed per 640×480 photo ({len(items)} photos, {os.cpu_count()} CPU cores, "
                     f"load average {load:.1f} at the end of the run)")

@@ -1358,15 +1358,17 @@ def support_mask(instances: list[CableInstance], shape: tuple[int, int], margin_
 
 
 def perceive_dlo(rgb: np.ndarray, segmenter: Any = None, method: str = "learned",
-                 params: DloParams | None = None, auto_min_explained: float = 0.8) -> DloResult:
+                 params: DloParams | None = None, auto_min_explained: float = 0.95) -> DloResult:
     """Image → mask (`perception.segment`) → cable instances; elapsed_ms = {segment, instances, total}.
 
-    method: "learned" | "classical" | "auto". Auto runs the classical segmenter, and when it finds cables but
-    less than `auto_min_explained` of its foreground lies on them, the learned one instead: the classical rule
-    assumes a plain surface, and a textured or cluttered one shows as foreground the instance stage rejects
-    (on the real dev photos 95 % have ≥ 0.85 of it explained; the median textured procedural scene 0.77). A
-    classical result with no cable stands (the network finds "cables" in pure noise); so does it when the
-    learned result has none. `result.segmenter` says which ran.
+    method: "learned" | "classical" | "auto". Auto runs the classical segmenter and keeps its result when the
+    cables it found explain at least `auto_min_explained` of its foreground: the classical rule assumes a plain
+    surface, and a textured or cluttered one shows as foreground that the instance stage rejects. Otherwise
+    the learned one runs too, and of the two results the one with fewer loose ends per px of cable is kept
+    (`loose_ends_per_px`; the classical one on a tie): a real cable ends at the frame or at its tip, while a
+    segmentation that breaks cables into pieces, or takes grain and clutter for cables, leaves ends all over
+    the view. A classical result with no cable stands (the network finds "cables" in pure noise); so does it
+    when the learned result has none. `result.segmenter` says which was kept.
     """
     if method != "auto":
         res, _ = _perceive(rgb, segmenter, method, params)
@@ -1375,10 +1377,28 @@ def perceive_dlo(rgb: np.ndarray, segmenter: Any = None, method: str = "learned"
     if not first.ok or explained >= auto_min_explained:
         return first
     second, _ = _perceive(rgb, segmenter, "learned", params)
-    kept = second if second.ok else first
+    shape = rgb.shape[:2]
+    better = second.ok and loose_ends_per_px(second.instances, shape) < loose_ends_per_px(first.instances, shape)
+    kept = second if better else first
     kept.elapsed_ms = {k: first.elapsed_ms.get(k, 0.0) + second.elapsed_ms.get(k, 0.0)
                        for k in ("segment", "instances", "total")}
     return kept
+
+
+def loose_ends_per_px(instances: list[CableInstance], shape: tuple[int, int], margin: float = 0.02) -> float:
+    """Cable ends inside the view (farther than `margin` × the longer side from the frame) per px of cable.
+
+    inf for no cable. A whole cable in view has two such ends, one that leaves the frame one or none; every
+    break of a cable into pieces adds two, and every piece of grain or clutter taken for a cable one or two.
+    """
+    h, w = shape[:2]
+    m = margin * max(h, w)
+    length = sum(i.length_px for i in instances)
+    if not instances or length <= 0:
+        return float("inf")
+    ends = np.array([e for i in instances for e in (i.points[0], i.points[-1])], float)
+    inside = (ends[:, 0] > m) & (ends[:, 1] > m) & (ends[:, 0] < w - 1 - m) & (ends[:, 1] < h - 1 - m)
+    return float(inside.sum()) / length
 
 
 def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None) -> tuple[DloResult, float]:

@@ -551,3 +551,55 @@ def test_auto_keeps_the_classical_result_on_a_plain_surface_and_hands_a_grained_
     assert kept.ok and kept.segmenter == "classical" and len(kept.instances) > 0
     blank = perceive_dlo(np.full((480, 640, 3), 255, np.uint8), method="auto")
     assert not blank.ok and "blank" in blank.reason and blank.segmenter == "classical"
+
+
+def _table_cables_mask(x_end: float = 580.0) -> np.ndarray:
+    """The mask of `table_scene`'s two cables, from x = 60 to `x_end`."""
+    mask = np.zeros((480, 640), np.uint8)
+    t = np.linspace(0, 1, 300)
+    for k in range(2):
+        pts = np.stack([60 + 520 * t, 150 + 180 * k + 60 * np.sin(2 * np.pi * t + k)], axis=1)
+        pts = pts[pts[:, 0] <= x_end]
+        cv2.polylines(mask, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], False, 255, 9)
+    return mask
+
+
+def test_loose_ends_count_the_ends_inside_the_view_per_px_of_cable():
+    from perception.dlo import loose_ends_per_px
+
+    whole = extract_instances(_draw([_curve("diag1")])).instances
+    length = sum(i.length_px for i in whole)
+    assert loose_ends_per_px(whole, (480, 640)) == pytest.approx(2 / length)
+    cut = _draw([_curve("diag1")])
+    cut[:, 300:330] = 0
+    pieces = extract_instances(cut).instances
+    assert len(pieces) == 2
+    assert loose_ends_per_px(pieces, (480, 640)) == pytest.approx(4 / sum(i.length_px for i in pieces))
+    across = np.zeros((480, 640), np.uint8)
+    across[236:245, :] = 255  # from frame to frame: no loose end
+    assert loose_ends_per_px(extract_instances(across).instances, (480, 640)) == 0.0
+    assert loose_ends_per_px([], (480, 640)) == float("inf")
+
+
+def test_auto_keeps_the_result_with_fewer_loose_ends_per_px():
+    from perception.dlo import perceive_dlo
+    from perception.types import SegmentationResult
+
+    def returns(mask):
+        return lambda rgb: SegmentationResult(ok=True, mask=mask, method="learned")
+
+    # Compared on every image (auto_min_explained above 1): on a plain table the classical result has the two
+    # whole cables; a network that sees only their left halves loses, one that sees them whole ties and loses.
+    plain = table_scene(0)
+    for mask in (_table_cables_mask(320.0), _table_cables_mask()):
+        kept = perceive_dlo(plain, segmenter=returns(mask), method="auto", auto_min_explained=1.01)
+        assert kept.segmenter == "classical" and len(kept.instances) == 2
+    # On grain the classical result adds pieces of it (ends all over the view): the whole cables win.
+    grained = table_scene(150)
+    classical = perceive_dlo(grained, method="classical")
+    assert len(classical.instances) > 2
+    kept = perceive_dlo(grained, segmenter=returns(_table_cables_mask()), method="auto")
+    assert kept.segmenter == "learned" and len(kept.instances) == 2
+    # … and so do their left halves, which still leave fewer loose ends per px than the grain does.
+    kept = perceive_dlo(grained, segmenter=returns(_table_cables_mask(320.0)), method="auto")
+    assert kept.segmenter == "learned" and len(kept.instances) == 2
