@@ -159,8 +159,8 @@ def bench_real(segmenters, limit=None):
     console.print(table)
 
 
-def bench_resolution(segmenters, factors=(0.5, 1.0, 2.0, 3.0), limit=None):
-    """The real dev photos resized (320×240 … 1920×1440): the same view at another resolution should give the
+def bench_resolution(segmenters, factors=(0.25, 0.5, 1.0, 2.0, 3.0), limit=None):
+    """The real dev photos resized (160×120 … 1920×1440): the same view at another resolution should give the
     same cables. Predicted centrelines are mapped back to the 640×480 frame and scored there (masks too), so
     every row is comparable with the ×1 one; time is the whole pipeline's median per photo."""
     frames = [(rgb, gt, lines) for _, rgb, gt, lines in load_dev(limit)]

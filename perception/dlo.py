@@ -431,7 +431,8 @@ def _spline_setup(points: np.ndarray, spacing: float,
                   knot_px: float) -> tuple[np.ndarray, np.ndarray | None, int, np.ndarray | None]:
     """What `_fit_spline` and `_fit_splines` fit: (the points, resampled every spacing/2 px where two lie further
     apart than `spacing`; their arc length from the first; the degree, cubic where 4 points allow; the clamped
-    knots, uniform in arc-length fraction about every `knot_px` px). The knots are None for fewer than 2 points
+    knots, uniform in arc-length fraction about every `knot_px` px, or fewer: at least two points per span on
+    average). The knots are None for fewer than 2 points
     or a curve of zero length."""
     pts = np.asarray(points, float)
     if len(pts) < 2:
@@ -444,7 +445,10 @@ def _spline_setup(points: np.ndarray, spacing: float,
     if s[-1] <= 1e-9:
         return pts, s, 0, None
     k = min(3, len(pts) - 1)
-    n_inner = int(np.clip(round(s[-1] / knot_px) - 1, 0, len(pts) - k - 1))
+    # At least two points per knot span on average: with as many coefficients as points the least-squares
+    # system is near singular wherever a span holds none (points 3 px apart, knots scaled down to 3 px on a
+    # small image), and the curve goes wild there.
+    n_inner = int(np.clip(round(s[-1] / knot_px) - 1, 0, max(0, (len(pts) - 1) // 2 - k)))
     knots = np.concatenate([np.zeros(k + 1), np.linspace(0.0, 1.0, n_inner + 2)[1:-1], np.ones(k + 1)])
     return pts, s, k, knots
 
@@ -473,8 +477,19 @@ def _fit_prepared(pts: np.ndarray, s: np.ndarray | None, k: int, knots: np.ndarr
         return resample_polyline(pts, spacing), None, float(s[-1])
     n = max(2, int(np.ceil(s[-1] / spacing)) + 1)
     out = spl(np.linspace(0.0, 1.0, n))
+    if _strays(out, pts):
+        return resample_polyline(pts, spacing), None, float(s[-1])
     length = float(np.linalg.norm(np.diff(out, axis=0), axis=1).sum())
     return out, (spl.t, [spl.c[:, 0], spl.c[:, 1]], k), length
+
+
+def _strays(curve: np.ndarray, pts: np.ndarray, margin_px: float = 8.0) -> bool:
+    """Whether a fitted curve leaves its points' bounding box by more than `margin_px` (or is not finite): a
+    least-squares fit that a badly spread set of points leaves near singular, kept from the output."""
+    if not np.isfinite(curve).all():
+        return True
+    return bool((curve.min(axis=0) < pts.min(axis=0) - margin_px).any()
+                or (curve.max(axis=0) > pts.max(axis=0) + margin_px).any())
 
 
 def _cubic_basis(t: np.ndarray, span: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -564,7 +579,7 @@ def _fit_splines(lines: list[np.ndarray], spacing: float, knot_px: float) -> lis
     basis_o = _cubic_basis(t_flat, span_o, u_o)
     xy = np.einsum("pk,pkd->pd", basis_o, coef[first_o[:, None] + np.arange(4)])
     for k, (i, piece) in enumerate(zip(idx, np.split(xy, np.cumsum(n_out)[:-1]))):
-        if bad[k]:
+        if bad[k] or _strays(piece, pts_all[k]):
             out[i] = _fit_prepared(*setups[k], spacing)
             continue
         c = coef[coef0[k]:coef0[k] + n_coef[k]]

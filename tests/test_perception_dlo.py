@@ -432,6 +432,35 @@ def test_batched_spline_fit_equals_the_fit_of_each_path(knot_px):
             np.testing.assert_allclose(np.array(splev(u, tck)), np.array(splev(u, ref_tck)), atol=1e-8)
 
 
+@pytest.mark.parametrize("knot_px", [12.0, 3.0, 1.0])
+def test_the_spline_stays_on_its_points_whatever_the_knot_spacing(knot_px):
+    # Points 2.5–3 px apart (a walked end, or a path of a small image, whose knots are scaled down to 3 px):
+    # with a knot for every point the least-squares system is near singular, and it once put points 10⁵ px away.
+    from perception.dlo import _fit_spline, _fit_splines, point_to_polyline
+
+    rng = np.random.default_rng(5)
+    t = np.cumsum(rng.uniform(2.5, 3.1, 51))
+    arc = np.stack([60 + 50 * np.cos(t / 50), 60 + 50 * np.sin(t / 50)], axis=1) + rng.normal(0, 0.3, (51, 2))
+    for out, tck, length in (_fit_spline(arc, 4.0, knot_px), _fit_splines([arc], 4.0, knot_px)[0]):
+        assert np.isfinite(out).all()
+        assert point_to_polyline(out, arc)[0].max() < 1.0
+        assert length == pytest.approx(t[-1] - t[0], rel=0.05)
+
+
+@pytest.mark.parametrize("n_strokes", [0, 150])
+def test_a_small_photo_gives_its_cables_inside_its_frame(n_strokes):
+    # 160×120: the stage's lengths scale down to a quarter, the knots to 3 px; its splines once left the frame.
+    from perception.dlo import perceive_dlo
+
+    whole = sorted(i.length_px for i in perceive_dlo(table_scene(0), method="classical").instances)
+    small = perceive_dlo(cv2.resize(table_scene(n_strokes), (160, 120), interpolation=cv2.INTER_AREA),
+                         method="classical")
+    assert small.ok and len(small.instances) == 2
+    for inst in small.instances:
+        assert (inst.points >= -1).all() and (inst.points <= [160, 120]).all()
+    assert sorted(i.length_px for i in small.instances) == pytest.approx([w / 4 for w in whole], rel=0.05)
+
+
 def test_a_cable_cut_in_two_by_one_lying_across_it_stays_one_cable():
     # What a segmenter that sees the top cable gives: the cable beneath (7 px wide) stops 16 px short of it on
     # both sides. Its ends are ~50 px apart, beyond the reach of an open gap for this width (5 radii + 6 px),
