@@ -235,6 +235,19 @@ def test_bad_masks_give_failures_with_reasons(mask, words):
     assert words in res.reason
 
 
+def _assert_sane(res, shape):
+    """A result is a failure with a reason, or cables that lie in the image: finite points inside the frame
+    (a pixel's half beyond it at most, and the spline's overshoot at a cut end), a positive radius and length."""
+    assert res.ok or res.reason
+    h, w = shape[:2]
+    for inst in res.instances:
+        for pts in (inst.points, inst.sample(50)):
+            assert len(pts) >= 2 and np.isfinite(pts).all()
+            assert (pts >= -3).all() and (pts <= [w + 2, h + 2]).all(), (pts.min(axis=0), pts.max(axis=0), shape)
+        assert np.isfinite(inst.radius_px) and inst.radius_px > 0
+        assert 0 < inst.length_px < 4 * (h + w) * 4
+
+
 def test_noisy_masks_never_crash_and_stay_fast():
     rng = np.random.default_rng(3)
     for i in range(12):
@@ -250,7 +263,7 @@ def test_noisy_masks_never_crash_and_stay_fast():
         t0 = time.perf_counter()
         res = extract_instances(m, rgb)
         assert time.perf_counter() - t0 < 5.0  # generous: the machine is shared; the budget is 0.5 s
-        assert res.ok or res.reason
+        _assert_sane(res, m.shape)
 
 
 def test_random_masks_of_specks_lines_and_discs_never_crash():
@@ -272,7 +285,28 @@ def test_random_masks_of_specks_lines_and_discs_never_crash():
             rgb = (rng.integers(0, 256, (*m.shape, 3), dtype=np.uint8) if i % 4 == 1
                    else np.where(m[..., None] > 0, 40, 210).astype(np.uint8).repeat(3, axis=2))
         res = extract_instances(m, rgb)
-        assert res.ok or res.reason, i
+        _assert_sane(res, m.shape)
+
+
+def test_photos_cut_and_resized_to_any_size_give_cables_inside_their_frame():
+    # Crops of 16 px to the whole view, resized ×0.2–×3, through each segmenter: the stage's lengths scale with
+    # the side, and at 100-odd px its splines once left the frame (12 of 150 such cuts of the dev photos).
+    from models.synth import sample_for_index
+    from perception.dlo import perceive_dlo
+
+    rng = np.random.default_rng(1)
+    sources = [table_scene(0), table_scene(150)] + [
+        cv2.resize(sample_for_index(9_000_001, k, 240, 320).rgb, (640, 480)) for k in range(4)]
+    for i in range(60):
+        src = sources[i % len(sources)]
+        ch, cw = int(rng.integers(16, 481)), int(rng.integers(16, 641))
+        y0, x0 = int(rng.integers(0, 481 - ch)), int(rng.integers(0, 641 - cw))
+        f = float(np.exp(rng.uniform(np.log(0.2), np.log(3.0))))
+        size = (max(16, int(cw * f)), max(16, int(ch * f)))
+        img = cv2.resize(src[y0:y0 + ch, x0:x0 + cw], size, interpolation=cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR)
+        res = perceive_dlo(np.ascontiguousarray(img), method=("classical", "auto")[i % 2])
+        _assert_sane(res, img.shape)
+        assert res.mask is None or res.mask.shape == img.shape[:2]
 
 
 def test_time_budget_turns_into_a_failure():
