@@ -233,14 +233,21 @@ def resample_polylines(lines: list[np.ndarray], spacing: float) -> tuple[np.ndar
     return out, m
 
 
-def _median_along(value: np.ndarray, lines: list[np.ndarray]) -> np.ndarray:
-    """Per polyline, the median of the image `value` at its points (rounded to pixels), all lines at once."""
+def _median_along(value: np.ndarray, lines: list[np.ndarray], positive: bool = False) -> np.ndarray:
+    """Per polyline, the median of the image `value` at its points (rounded to pixels), all lines at once;
+    `positive`: of its positive values only, where it has any (a cable's radius off the mask, where it was
+    bridged or walked on along the photo, is no radius)."""
     h, w = value.shape[:2]
     sizes = np.array([len(pl) for pl in lines])
+    line_of = np.repeat(np.arange(len(lines)), sizes)
     xy = np.clip(np.round(np.concatenate(lines)).astype(int), 0, [w - 1, h - 1])
     v = value[xy[:, 1], xy[:, 0]]
-    v = v[np.lexsort((v, np.repeat(np.arange(len(lines)), sizes)))]  # sorted within each line
+    v = v[np.lexsort((v, line_of))]  # sorted within each line
     first = np.cumsum(sizes) - sizes
+    if positive:
+        skip = np.bincount(line_of, weights=v <= 0, minlength=len(lines)).astype(int)
+        skip[skip == sizes] = 0
+        first, sizes = first + skip, sizes - skip
     return (v[first + (sizes - 1) // 2] + v[first + sizes // 2]) / 2.0
 
 
@@ -926,7 +933,9 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         # onto pixel corners, and rounding them would favour one side); the centring below, whose reach the
         # radius sets, then finds both edges.
         q, sizes = resample_polylines([pts for pts, _ in cands], 1.0)
-        radii = _median_along(dt_r, np.split(q, np.cumsum(sizes)[:-1])).tolist()
+        # Where it lies on the mask: a path more than half of which was bridged or walked on along the photo
+        # would have a radius of 0 (and the contrast check would then take its sides for the cable itself).
+        radii = _median_along(dt_r, np.split(q, np.cumsum(sizes)[:-1]), positive=True).tolist()
     for (pts, s_arc), r in zip(cands, radii):
         if time.perf_counter() > deadline:
             raise _Timeout

@@ -208,6 +208,15 @@ def test_an_end_the_segmenter_lost_is_followed_on_the_photo_as_far_as_the_cable_
     # A short piece (under min_length_px) does not walk: a stub is not made a cable by what lies beyond it.
     stub = _draw([curve[arc <= 50]])
     assert not extract_instances(stub, rgb).ok
+    # A piece in the middle that walks on at both ends, so that most of the cable is the photo's: it keeps the
+    # radius of the part on the mask (by the median along all of it the radius was 0, and the piece was
+    # dropped as a line with nothing beside it).
+    middle = _draw([curve[np.abs(arc - arc[-1] / 2) <= 70]])
+    res = extract_instances(middle, rgb)
+    assert res.ok and len(res.instances) == 1
+    inst = res.instances[0]
+    assert inst.radius_px == pytest.approx(extract_instances(middle).instances[0].radius_px)
+    assert inst.length_px > 300 and _dist_to_curve(inst.points, curve).max() < 3.0
 
 
 def test_separate_cables_and_specks():
