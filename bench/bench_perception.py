@@ -8,11 +8,13 @@ Parts:
   count accuracy, instance F1, mean centreline error (perception.metrics defines them), for the learned and the
   classical segmenter, auto (perceive_dlo's choice between them per image), and for the ground-truth mask (the
   instance stage alone). `--segmenters` picks the rows of every 2D part.
-- resolution: the real photos resized to 320×240 … 1920×1440 and scored in the 640×480 frame: the same view at
+- resolution: the real photos resized to 160×120 … 1920×1440 and scored in the 640×480 frame: the same view at
   another resolution should give the same cables (and cost about the same).
 - perturbed: the real photos darker, overexposed, under gamma, a colour cast, uneven light, noise and defocus.
 - sim: frames of the MuJoCo cell (held-out seeds) with ground-truth masks and centrelines: the same figures.
 - procedural: 60 held-out procedural scenes (textured, cluttered backgrounds; models.synth) at 640×480: the same.
+- thick: cables wider than the segmenters are made for (procedural scenes of 20–40 px cables, the dev photos'
+  centres enlarged ×3), with and without perceive_dlo's `cable_width_px`.
 - shape3d: a cable (random smooth 3D curve, 2 mm thick) rendered by an exact pinhole model into 3–5 gripper-camera
   views at 0.25–0.35 m; RGB → segmentation → instance → `triangulate_cable`; RMS 3D error vs the true curve.
 - tip: a grasped cable's stick-out rendered in the gripper camera (fixed depth) and the side camera (unknown
@@ -93,18 +95,18 @@ def _table(title):
     return t
 
 
-def _tally(seg_name, seg, frames, label, change=None, factor=1.0):
+def _tally(seg_name, seg, frames, label, change=None, factor=1.0, cable_width=None):
     """Each frame (rgb, ground-truth mask, centrelines) through `perceive_dlo`, pooled: (Tally, total ms per frame,
     how often each segmenter ran). `change` alters the image first; `factor` resizes it, and the result is
-    mapped back to the frame's own pixels before scoring. An image without a result counts with an empty mask
-    (its cable pixels are missed, not left out)."""
+    mapped back to the frame's own pixels before scoring; `cable_width` is perceive_dlo's `cable_width_px`.
+    An image without a result counts with an empty mask (its cable pixels are missed, not left out)."""
     t, ms, used = Tally(), [], collections.Counter()
     for rgb, gt, lines in track(frames, description=f"{label}/{seg_name}", console=console):
         view = change(rgb) if change is not None else rgb
         if factor != 1.0:
             size = (int(round(rgb.shape[1] * factor)), int(round(rgb.shape[0] * factor)))
             view = cv2.resize(view, size, interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_CUBIC)
-        r = perceive_dlo(view, segmenter=seg, method=seg_name)
+        r = perceive_dlo(view, segmenter=seg, method=seg_name, cable_width_px=cable_width)
         ms.append(r.elapsed_ms["total"])
         used[r.segmenter] += 1
         t.failures += not r.ok
@@ -249,13 +251,52 @@ def bench_procedural(segmenters, n=60, seed=9_000_001):
     console.print(table)
 
 
-def procedural_scenes(n=60, seed=9_000_001):
-    """(rgb, ground-truth mask, centrelines) of `n` procedural scenes at 640×480 (see `bench_procedural`)."""
+def bench_thick(segmenters, n=30):
+    """Cables wider than the segmenters are made for, with and without `cable_width_px`: procedural scenes whose
+    cables are 20–40 px wide, and the dev photos' centres enlarged ×3 (their 8–10 px wires 24–30 px wide)."""
+    sets = {"procedural, cables 20–40 px": (procedural_scenes(n, 9_000_001, (10.0, 20.0)), 28.0),
+            "dev photos' centres ×3": (close_ups(3.0), 27.0)}
+    t = _table("thick cables and close-ups (640×480)")
+    t.add_column("cable_width_px")
+    for label, (frames, width) in sets.items():
+        for seg_name, seg in segmenters.items():
+            for w in (None, width):
+                tally, _, _ = _tally(seg_name, seg, frames, f"thick/{seg_name}", cable_width=w)
+                t.add_row(*tally.row(f"{seg_name} ({label})"), "—" if w is None else f"{w:g}")
+    console.print(t)
+
+
+def close_ups(zoom, limit=None):
+    """(rgb, ground-truth mask, centrelines) of the dev photos' centres enlarged `zoom` times to 640×480 (bicubic;
+    the annotated strokes with them): a closer view of the same wires. A centreline keeps its runs inside the
+    view that are longer than 60 px."""
+    out = []
+    for _, rgb, gt, lines in load_dev(limit):
+        h, w = rgb.shape[:2]
+        ch, cw = int(h / zoom), int(w / zoom)
+        y0, x0 = (h - ch) // 2, (w - cw) // 2
+        view = cv2.resize(rgb[y0:y0 + ch, x0:x0 + cw], (w, h), interpolation=cv2.INTER_CUBIC)
+        g = cv2.resize(gt[y0:y0 + ch, x0:x0 + cw], (w, h), interpolation=cv2.INTER_NEAREST)
+        kept = []
+        for line in lines:
+            p = (line - [x0, y0] + 0.5) * zoom - 0.5
+            inside = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
+            cuts = np.flatnonzero(np.diff(inside.astype(int))) + 1
+            for run, ok in zip(np.split(p, cuts), np.split(inside, cuts)):
+                if ok[0] and len(run) >= 2 and np.linalg.norm(np.diff(run, axis=0), axis=1).sum() > 60:
+                    kept.append(run)
+        out.append((view, g, kept))
+    return out
+
+
+def procedural_scenes(n=60, seed=9_000_001, widths=(1.5, 10.0)):
+    """(rgb, ground-truth mask, centrelines) of `n` procedural scenes at 640×480 (see `bench_procedural`); cable
+    widths in `widths` px at the drawing's 320×240, twice that in the scene."""
     from models.synth import sample_for_index
 
     scenes = []
     for i in range(n):
-        s = sample_for_index(seed, i, 240, 320)
+        s = sample_for_index(seed, i, 240, 320, widths)
         rgb = cv2.resize(s.rgb, (640, 480), interpolation=cv2.INTER_LINEAR)
         gt = cv2.resize(s.mask * np.uint8(255), (640, 480), interpolation=cv2.INTER_NEAREST)
         lines = []
@@ -604,8 +645,8 @@ def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.j
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["all", "real", "resolution", "perturbed", "sim", "procedural", "shape3d", "tip", "scan",
-                                           "speed"], default="all")
+    ap.add_argument("--part", choices=["all", "real", "resolution", "perturbed", "sim", "procedural", "thick", "shape3d", "tip",
+                                           "scan", "speed"], default="all")
     ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
     ap.add_argument("--limit", type=int, default=None, help="only the first N real photos")
     ap.add_argument("--trials", type=int, default=20)
@@ -641,6 +682,8 @@ def main():
         bench_sim(segs)
     if args.part in ("all", "procedural"):
         bench_procedural(segs)
+    if args.part in ("all", "thick"):
+        bench_thick(segs)
     geo = {"learned": learned, "classical": None, "truth": "truth"}
     geo_names = ["truth", "learned", "classical"] if args.geometry_mask == "all" else [args.geometry_mask]
     if args.part in ("all", "shape3d"):

@@ -127,12 +127,17 @@ def train_segmentation(out_dir, seed, epochs, samples_per_epoch, batch_size, ren
 @click.option("--json", "as_json", is_flag=True, help="Also print the results as a JSON list on stdout.")
 @click.option("--overlay", is_flag=True, help="Also write <stem>_overlay.png: the splines drawn on the image.")
 @click.option("--segmenter", type=click.Choice(["auto", "classical", "learned"]), default=None,
-              help="Cable segmenter [default: auto — classical, the better on plain surfaces, and learned where "
-                   "the classical mask is mostly not cable-shaped (textured or cluttered surfaces; "
-                   "docs/perception.md); learned when --weights is given].")
+              help="Cable segmenter [default: auto — classical, the better on plain surfaces; where the "
+                   "classical mask is partly not cable-shaped (textured or cluttered surfaces) both, and the "
+                   "result with fewer loose cable ends is kept (docs/perception.md); learned when --weights "
+                   "is given].")
 @click.option("--weights", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Weights of the learned segmenter (default: the ones shipped with harnesscell).")
-def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights):
+@click.option("--cable-width", "cable_width", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="PX", help="The cables' width in the photos' px, for cables wider than about 10 px in a "
+                                 "640×480 view (thick cables, close-ups): each photo is read at the size where "
+                                 "they are that wide, the results in its own px [default: photos as they are].")
+def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights, cable_width):
     """Find the cables in photos: a mask, and per cable an ordered centreline, its radius and endpoints."""
     import json
     from pathlib import Path
@@ -168,7 +173,7 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights):
             click.echo(f"error: {path}: not a readable image (PNG/JPEG expected)", err=True)
             continue
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        res = perceive_dlo(rgb, segmenter=seg, method=segmenter)
+        res = perceive_dlo(rgb, segmenter=seg, method=segmenter, cable_width_px=cable_width)
         h, w = rgb.shape[:2]
         mask = res.mask if res.mask is not None and res.mask.shape == (h, w) else np.zeros((h, w), np.uint8)
         mask = np.where(mask > 0, 255, 0).astype(np.uint8)

@@ -223,8 +223,10 @@ def _degrade(rng: np.random.Generator, img: np.ndarray) -> np.ndarray:
     return out
 
 
-def make_sample(rng: np.random.Generator, height: int = 192, width: int = 192) -> SynthSample:
-    """Draw one randomised cable scene of height×width px (RGB uint8, mask {0,1}, centrelines in px)."""
+def make_sample(rng: np.random.Generator, height: int = 192, width: int = 192,
+                widths: tuple[float, float] = (1.5, 10.0)) -> SynthSample:
+    """Draw one randomised cable scene of height×width px (RGB uint8, mask {0,1}, centrelines in px); cable
+    widths are log-uniform in `widths` px."""
     img = _background(rng, height, width)
     _clutter(rng, img)
     mask = np.zeros((height, width), np.uint8)
@@ -232,7 +234,7 @@ def make_sample(rng: np.random.Generator, height: int = 192, width: int = 192) -
     n_cables = int(rng.choice([0, 1, 2, 3, 4, 5, 6, 8], p=[0.04, 0.16, 0.2, 0.18, 0.14, 0.12, 0.1, 0.06]))
     for _ in range(n_cables):
         pts = _cable_path(rng, height, width)
-        cw = float(np.exp(rng.uniform(np.log(1.5), np.log(10.0))))
+        cw = float(np.exp(rng.uniform(np.log(widths[0]), np.log(widths[1]))))
         _draw_cable(rng, img, mask, pts, cw)
         lines.append(pts)
     if rng.random() < 0.3:  # clutter on top of cables (occluders)
@@ -241,6 +243,7 @@ def make_sample(rng: np.random.Generator, height: int = 192, width: int = 192) -
     return SynthSample(rgb=rgb, mask=mask, centrelines=lines)
 
 
-def sample_for_index(seed: int, index: int, height: int = 192, width: int = 192) -> SynthSample:
+def sample_for_index(seed: int, index: int, height: int = 192, width: int = 192,
+                     widths: tuple[float, float] = (1.5, 10.0)) -> SynthSample:
     """The sample with this index in the dataset of this seed (independent of order and worker)."""
-    return make_sample(np.random.default_rng([int(seed), int(index)]), height, width)
+    return make_sample(np.random.default_rng([int(seed), int(index)]), height, width, widths)

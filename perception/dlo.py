@@ -48,7 +48,7 @@ from scipy.linalg import solveh_banded
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 from skimage.morphology import skeletonize
 
-from perception.types import REFERENCE_SIDE_PX, CableInstance, DloResult
+from perception.types import REFERENCE_CABLE_WIDTH_PX, REFERENCE_SIDE_PX, CableInstance, DloResult
 
 _OFFSETS_HALF = ((0, 1), (1, 0), (1, 1), (1, -1))  # (dy, dx): each undirected 8-neighbour link once
 
@@ -646,18 +646,22 @@ def _extract_downscaled(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, t0:
     rgb_small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA) if rgb is not None else None
     res = extract_instances(small, rgb_small, replace(p, time_budget_ms=max(
         1.0, p.time_budget_ms - (time.perf_counter() - t0) * 1e3)))
-    fx, fy = w / sw, h / sh
+    _scale_instances(res.instances, w / sw, h / sh)
+    res.elapsed_ms = {"instances": (time.perf_counter() - t0) * 1e3}
+    return res
+
+
+def _scale_instances(instances: list[CableInstance], fx: float, fy: float) -> None:
+    """Map instances found in an image resized by 1/fx, 1/fy back to the image's own px (in place)."""
     scale = np.array([fx, fy])
     offset = scale / 2.0 - 0.5  # pixel centres: x_full + 0.5 = (x_small + 0.5)·fx
-    for inst in res.instances:
+    for inst in instances:
         inst.points = inst.points * scale + offset
         inst.radius_px *= (fx + fy) / 2.0
         inst.length_px *= (fx + fy) / 2.0
         if inst.tck is not None:  # B-spline coefficients map affinely with the curve (partition of unity)
             t, (cx, cy), k = inst.tck
             inst.tck = (t, [np.asarray(cx) * fx + offset[0], np.asarray(cy) * fy + offset[1]], k)
-    res.elapsed_ms = {"instances": (time.perf_counter() - t0) * 1e3}
-    return res
 
 
 def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: float) -> DloResult:
@@ -1382,8 +1386,14 @@ def support_mask(instances: list[CableInstance], shape: tuple[int, int], margin_
 
 
 def perceive_dlo(rgb: np.ndarray, segmenter: Any = None, method: str = "learned",
-                 params: DloParams | None = None, auto_min_explained: float = 0.95) -> DloResult:
+                 params: DloParams | None = None, auto_min_explained: float = 0.95,
+                 cable_width_px: float | None = None) -> DloResult:
     """Image → mask (`perception.segment`) → cable instances; elapsed_ms = {segment, instances, total}.
+
+    cable_width_px: the cables' width in this image's px, where it is known to be beyond what the segmenters
+    are made for (thick cables, close-ups: wider than `REFERENCE_CABLE_WIDTH_PX` in a 640×480 view). The image
+    is then perceived at the size where they are that wide, and the result mapped back to its px. None: the
+    image as it is (cables up to ≈ 20 px wide in a 640×480 view).
 
     method: "learned" | "classical" | "auto". Auto runs the classical segmenter and keeps its result when the
     cables it found explain at least `auto_min_explained` of its foreground: the classical rule assumes a plain
@@ -1394,19 +1404,55 @@ def perceive_dlo(rgb: np.ndarray, segmenter: Any = None, method: str = "learned"
     the view. A classical result with no cable stands (the network finds "cables" in pure noise); so does it
     when the learned result has none. `result.segmenter` says which was kept.
     """
+    if cable_width_px is not None:
+        return _perceive_wide(rgb, segmenter, method, params, auto_min_explained, cable_width_px)
+    return _perceive_by(rgb, segmenter, method, params, auto_min_explained)
+
+
+def _perceive_by(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None,
+                 auto_min_explained: float, as_crop: bool = False) -> DloResult:
+    """`perceive_dlo` of the image as it is (`as_crop`: see `perception.segment.segment`)."""
     if method != "auto":
-        res, _ = _perceive(rgb, segmenter, method, params)
+        res, _ = _perceive(rgb, segmenter, method, params, as_crop)
         return res
-    first, explained = _perceive(rgb, None, "classical", params)
+    first, explained = _perceive(rgb, None, "classical", params, as_crop)
     if not first.ok or explained >= auto_min_explained:
         return first
-    second, _ = _perceive(rgb, segmenter, "learned", params)
+    second, _ = _perceive(rgb, segmenter, "learned", params, as_crop)
     shape = rgb.shape[:2]
     better = second.ok and loose_ends_per_px(second.instances, shape) < loose_ends_per_px(first.instances, shape)
     kept = second if better else first
     kept.elapsed_ms = {k: first.elapsed_ms.get(k, 0.0) + second.elapsed_ms.get(k, 0.0)
                        for k in ("segment", "instances", "total")}
     return kept
+
+
+def _perceive_wide(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None,
+                   auto_min_explained: float, cable_width_px: float) -> DloResult:
+    """`perceive_dlo` of an image whose cables are `cable_width_px` wide: resized so that they are
+    `REFERENCE_CABLE_WIDTH_PX` wide, where they are wider than that in a 640×480 view of the scene."""
+    from perception.segment import check_image
+
+    if not np.isfinite(cable_width_px) or cable_width_px <= 0:
+        return DloResult.failure(f"cable width must be a positive number of px, not {cable_width_px}")
+    h, w = rgb.shape[:2] if check_image(rgb) is None else (0, 0)
+    if not h or cable_width_px * REFERENCE_SIDE_PX / max(h, w) <= REFERENCE_CABLE_WIDTH_PX:
+        return _perceive_by(rgb, segmenter, method, params, auto_min_explained)  # (a bad image: its failure)
+    t0 = time.perf_counter()
+    f = REFERENCE_CABLE_WIDTH_PX / cable_width_px
+    size = (max(16, int(round(w * f))), max(16, int(round(h * f))))
+    # The resized image is smaller than the reference view, and its px are that view's px (cables as wide):
+    # it is read as a cut from such a view, every size as it is, not as a coarser view of the whole scene.
+    res = _perceive_by(cv2.resize(rgb, size, interpolation=cv2.INTER_AREA), segmenter, method,
+                       replace(params or DloParams(), reference_side_px=0.0), auto_min_explained, as_crop=True)
+    _scale_instances(res.instances, w / size[0], h / size[1])
+    if res.mask is not None:
+        res.mask = np.where(cv2.resize(res.mask, (w, h), interpolation=cv2.INTER_LINEAR) > 127, 255, 0).astype(np.uint8)
+    extra = (time.perf_counter() - t0) * 1e3 - res.elapsed_ms.get("total", 0.0)  # the resizing
+    res.elapsed_ms = {"segment": res.elapsed_ms.get("segment", 0.0) + extra,
+                      "instances": res.elapsed_ms.get("instances", 0.0),
+                      "total": (time.perf_counter() - t0) * 1e3}
+    return res
 
 
 def loose_ends_per_px(instances: list[CableInstance], shape: tuple[int, int], margin: float = 0.02) -> float:
@@ -1425,12 +1471,13 @@ def loose_ends_per_px(instances: list[CableInstance], shape: tuple[int, int], ma
     return float(inside.sum()) / length
 
 
-def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None) -> tuple[DloResult, float]:
+def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None,
+              as_crop: bool = False) -> tuple[DloResult, float]:
     """One segmenter's `perceive_dlo`, and the share of its foreground that the accepted cables explain."""
     from perception.segment import segment
 
     t0 = time.perf_counter()
-    seg = segment(rgb, method=method, segmenter=segmenter)
+    seg = segment(rgb, method=method, segmenter=segmenter, as_crop=as_crop)
     t1 = time.perf_counter()
     if not seg.ok:
         res = DloResult.failure(seg.reason or "segmentation failed",

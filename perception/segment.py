@@ -190,7 +190,9 @@ class LearnedSegmenter:
         if threads:
             torch.set_num_threads(int(threads))
 
-    def __call__(self, rgb: np.ndarray) -> SegmentationResult:
+    def __call__(self, rgb: np.ndarray, as_crop: bool = False) -> SegmentationResult:
+        """The mask of `rgb`, read at the working resolution; `as_crop`: an image smaller than the reference view
+        is read at the scale a reference view is (its px are that view's), not enlarged to the working side."""
         import torch
 
         t0 = time.perf_counter()
@@ -198,9 +200,10 @@ class LearnedSegmenter:
         if reason:
             return SegmentationResult.failure(reason, "learned")
         h, w = rgb.shape[:2]
+        side = max(max(h, w), REFERENCE_SIDE_PX) if as_crop else max(h, w)
         base = None  # the probability at the finest working resolution, the maximum over the scales
         for factor in sorted(self.scales, reverse=True):
-            scale = self.work_side * factor / max(h, w)
+            scale = self.work_side * factor / side
             sw, sh = max(16, int(round(w * scale))), max(16, int(round(h * scale)))
             small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA)
             # H×W×3 viewed as N×C×H×W is channels-last already (the layout of the weights); this keeps it so.
@@ -242,8 +245,14 @@ def default_segmenter() -> LearnedSegmenter:
 
 
 def segment(rgb: np.ndarray, method: str = "learned", segmenter: LearnedSegmenter | None = None,
-            **kwargs) -> SegmentationResult:
-    """Cable mask by `method` ("learned" | "classical"); `segmenter` reuses a loaded LearnedSegmenter."""
+            as_crop: bool = False, **kwargs) -> SegmentationResult:
+    """Cable mask by `method` ("learned" | "classical"); `segmenter` reuses a loaded LearnedSegmenter.
+
+    as_crop: the image's px are those of the reference view (a cut from a 640×480 view, or an image resized so
+    that its cables are as wide as in one), however small it is. The classical segmenter reads every image
+    smaller than that view so; the learned one otherwise reads a small image as a coarser view of a whole
+    scene, and enlarges it to its working resolution.
+    """
     if method == "classical":
         return segment_classical(rgb, **kwargs)
     if method == "learned":
@@ -252,5 +261,5 @@ def segment(rgb: np.ndarray, method: str = "learned", segmenter: LearnedSegmente
                                                            else default_segmenter())
         except (FileNotFoundError, ValueError) as e:
             return SegmentationResult.failure(f"learned segmenter unavailable: {e}", "learned")
-        return seg(rgb)
+        return seg(rgb, as_crop=True) if as_crop else seg(rgb)
     return SegmentationResult.failure(f"unknown segmentation method {method!r} (use 'learned' or 'classical')")

@@ -14,6 +14,10 @@ import numpy as np
 #: The longer side, in px, of the view that perception's px figures (cable widths, lengths, speck areas) are
 #: written for: a 640×480 camera. Bigger images are read at that size or have the figures scaled up.
 REFERENCE_SIDE_PX = 640.0
+#: A cable's width, in px of that view, for which perception's figures are written: wires of 1–2 mm seen from
+#: a few decimetres are 8–10 px wide there. Both segmenters handle cables up to about twice as wide; an image of
+#: wider ones is perceived at the size where they are this wide (`perceive_dlo(…, cable_width_px=…)`).
+REFERENCE_CABLE_WIDTH_PX = 10.0
 
 
 @dataclass

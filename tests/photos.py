@@ -20,3 +20,16 @@ def table_scene(n_strokes: int, seed: int = 0) -> np.ndarray:
         pts = np.stack([60 + 520 * t, 150 + 180 * k + 60 * np.sin(2 * np.pi * t + k)], axis=1)
         cv2.polylines(rgb, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], False, colour, 9, cv2.LINE_AA)
     return rgb
+
+
+def thick_scene(width: int = 36) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Two flat cables `width` px wide on a plain table, 640×480 RGB, and their centrelines (N×2 px)."""
+    rgb = np.zeros((480, 640, 3), np.uint8)
+    rgb[:] = (200, 170, 120)
+    t = np.linspace(0, 1, 300)
+    curves = []
+    for k, colour in enumerate(((30, 40, 200), (20, 20, 20))):
+        pts = np.stack([40 + 560 * t, 120 + 240 * k + 50 * np.sin(2 * np.pi * t + k)], axis=1)
+        cv2.polylines(rgb, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], False, colour, width, cv2.LINE_AA)
+        curves.append(pts)
+    return rgb, curves

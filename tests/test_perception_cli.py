@@ -9,7 +9,7 @@ import numpy as np
 from click.testing import CliRunner
 
 from cell.cli import cli
-from photos import table_scene
+from photos import table_scene, thick_scene
 
 
 def _photo(path, bg=(225, 225, 220)):
@@ -92,3 +92,17 @@ def test_perceive_dlo_segmenter_default_is_auto_and_weights_imply_learned(tmp_pa
     r = CliRunner().invoke(cli, ["perceive", "dlo", str(img), "--out", str(tmp_path / "x"),
                                  "--weights", str(DEFAULT_WEIGHTS), "--segmenter", "classical"])
     assert r.exit_code == 1 and "--weights" in r.output and "Traceback" not in r.output
+
+
+def test_perceive_dlo_reads_thick_cables_at_the_width_given(tmp_path):
+    rgb, _ = thick_scene(36)
+    cv2.imwrite(str(tmp_path / "thick.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    r = CliRunner().invoke(cli, ["perceive", "dlo", str(tmp_path / "thick.png"), "--out", str(tmp_path / "o"),
+                                 "--segmenter", "classical", "--cable-width", "36"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads((tmp_path / "o" / "thick.json").read_text())
+    assert len(doc["instances"]) == 2 and all(abs(i["radius_px"] - 18) < 3.5 for i in doc["instances"])
+    assert cv2.imread(str(tmp_path / "o" / "thick_mask.png"), cv2.IMREAD_UNCHANGED).shape == (480, 640)
+    r = CliRunner().invoke(cli, ["perceive", "dlo", str(tmp_path / "thick.png"), "--out", str(tmp_path / "o"),
+                                 "--cable-width", "0"])
+    assert r.exit_code == 2 and "--cable-width" in r.output and "Traceback" not in r.output

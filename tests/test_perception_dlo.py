@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from perception.dlo import DloParams, extract_instances
-from photos import table_scene
+from photos import table_scene, thick_scene
 
 
 def _curve(kind: str, n: int = 400) -> np.ndarray:
@@ -623,6 +623,32 @@ def test_auto_keeps_the_classical_result_on_a_plain_surface_and_hands_a_grained_
     assert kept.ok and kept.segmenter == "classical" and len(kept.instances) > 0
     blank = perceive_dlo(np.full((480, 640, 3), 255, np.uint8), method="auto")
     assert not blank.ok and "blank" in blank.reason and blank.segmenter == "classical"
+
+
+def test_cables_wider_than_the_segmenters_are_made_for_are_read_at_their_width():
+    from perception.dlo import perceive_dlo
+
+    rgb, curves = thick_scene(36)
+    # As it is, the classical segmenter cuts 36 px bands away as blobs (wider than any cable it expects).
+    plain = perceive_dlo(rgb, method="classical")
+    assert not any(inst.length_px > 400 for inst in plain.instances)
+    for method in ("classical", "learned", "auto"):
+        res = perceive_dlo(rgb, method=method, cable_width_px=36)
+        assert res.ok and len(res.instances) == 2, method
+        assert res.mask.shape == rgb.shape[:2]
+        for inst in res.instances:  # in the photo's own px
+            assert inst.radius_px == pytest.approx(18, abs=3.5)
+            assert min(_dist_to_curve(inst.points, c).mean() for c in curves) < 3.0
+            assert inst.length_px > 500
+            assert np.abs(inst.sample(len(inst.points)) - inst.points).max() < 1.0
+    # Cables no wider than the reference view's: the image as it is; a width that is no width: a failure.
+    grained = table_scene(150)
+    same, as_is = perceive_dlo(grained, method="classical", cable_width_px=9), perceive_dlo(grained, method="classical")
+    assert [i.length_px for i in same.instances] == [i.length_px for i in as_is.instances]
+    for bad in (0.0, -3.0, float("nan")):
+        res = perceive_dlo(rgb, method="classical", cable_width_px=bad)
+        assert not res.ok and "cable width" in res.reason
+    assert not perceive_dlo(None, method="classical", cable_width_px=36).ok
 
 
 def _table_cables_mask(x_end: float = 580.0) -> np.ndarray:
