@@ -222,8 +222,9 @@ class LearnedSegmenter:
         # above `threshold`. A thin or pale cable's probability sags below 0.5 along stretches (beside a crossing,
         # under a highlight) and one threshold cuts it into pieces.
         bh, bw = base.shape
-        # min_area_px is px of the reference view: the same share of any photo's frame, at the working resolution.
-        min_area = max(1, int(round(self.min_area_px * (max(bw, bh) / REFERENCE_SIDE_PX) ** 2)))
+        # min_area_px is px of the reference view: the same share of any photo's frame, at the working resolution
+        # (of a crop: the same px as in that view).
+        min_area = max(1, int(round(self.min_area_px * (max(bw, bh) * side / max(h, w) / REFERENCE_SIDE_PX) ** 2)))
         # One labelling does both: a component is kept when it reaches `threshold` and is no speck.
         weak = (base > self.low_threshold).astype(np.uint8)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(weak, connectivity=8)

@@ -9,6 +9,7 @@ import pytest
 from models.synth import sample_for_index
 from models.unet import CableUNet
 from perception.segment import LearnedSegmenter, check_image, segment, segment_classical
+from photos import thick_scene
 
 
 def _scene(bg=(235, 235, 230), colour=(200, 40, 30), width=9):
@@ -194,3 +195,22 @@ def test_the_classical_segmenter_sees_the_same_view_at_any_resolution():
         assert mask.shape == view.shape[:2]
         assert _iou(cv2.resize(mask, (320, 240), interpolation=cv2.INTER_AREA) > 127, gt) > 0.85
     assert _iou(segment_classical(views[1920], reference_side_px=0).mask[::6, ::6], gt) < 0.1
+
+
+def test_the_learned_segmenter_reads_a_crop_at_the_reference_views_scale():
+    # 36 px cables shrunk to 10 px in a 178×133 image: as a coarser view of a scene it is enlarged to the
+    # working side and the cables are 18 px wide there, beyond what the network learned; as a cut from a
+    # 640×480 view it is read at half its size, the cables 5 px wide, as in a photo.
+    from perception.segment import default_segmenter
+
+    rgb, curves = thick_scene(36)
+    small = cv2.resize(rgb, (178, 133), interpolation=cv2.INTER_AREA)
+    truth = np.zeros((133, 178), np.uint8)
+    for c in curves:
+        cv2.polylines(truth, [np.round(c * 178 / 640).astype(np.int32).reshape(-1, 1, 2)], False, 255, 10)
+    seg = default_segmenter()
+    as_view, as_crop = seg(small).mask > 0, seg(small, as_crop=True).mask > 0
+    assert as_crop.shape == truth.shape
+    assert (as_crop & (truth > 0)).sum() > 0.7 * (truth > 0).sum()
+    assert (as_crop & (truth == 0)).sum() < 0.15 * as_crop.sum()
+    assert (as_view & (truth > 0)).sum() < 0.3 * (truth > 0).sum()
