@@ -996,10 +996,15 @@ def _straightness_px(points: np.ndarray) -> float:
     return float(np.linalg.svd(c, compute_uv=False)[-1] / np.sqrt(len(points)))
 
 
+def _near_border(points: np.ndarray, w: int, h: int, margin: float) -> np.ndarray:
+    """Per point (N×2 px), whether it lies within `margin` px of the image border."""
+    x, y = points[:, 0], points[:, 1]
+    return (x < margin) | (x > w - 1 - margin) | (y < margin) | (y > h - 1 - margin)
+
+
 def _border_share(points: np.ndarray, w: int, h: int, margin: float) -> float:
     """Share of a polyline's points within `margin` px of the image border."""
-    x, y = points[:, 0], points[:, 1]
-    return float(((x < margin) | (x > w - 1 - margin) | (y < margin) | (y > h - 1 - margin)).mean())
+    return float(_near_border(points, w, h, margin).mean())
 
 
 def _centre_paths(paths_r: list[tuple[np.ndarray, float]], m: np.ndarray) -> list[tuple[np.ndarray, float]]:
@@ -1467,8 +1472,7 @@ def loose_ends_per_px(instances: list[CableInstance], shape: tuple[int, int], ma
     if not instances or length <= 0:
         return float("inf")
     ends = np.array([e for i in instances for e in (i.points[0], i.points[-1])], float)
-    inside = (ends[:, 0] > m) & (ends[:, 1] > m) & (ends[:, 0] < w - 1 - m) & (ends[:, 1] < h - 1 - m)
-    return float(inside.sum()) / length
+    return float((~_near_border(ends, w, h, m)).sum()) / length
 
 
 def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None,
