@@ -1436,7 +1436,7 @@ def _perceive_wide(rgb: np.ndarray, segmenter: Any, method: str, params: DloPara
                    auto_min_explained: float, cable_width_px: float) -> DloResult:
     """`perceive_dlo` of an image whose cables are `cable_width_px` wide: resized so that they are
     `REFERENCE_CABLE_WIDTH_PX` wide, where they are wider than that in a 640×480 view of the scene."""
-    from perception.segment import check_image
+    from perception.segment import check_image, resize_mask
 
     if not np.isfinite(cable_width_px) or cable_width_px <= 0:
         return DloResult.failure(f"cable width must be a positive number of px, not {cable_width_px}")
@@ -1452,7 +1452,7 @@ def _perceive_wide(rgb: np.ndarray, segmenter: Any, method: str, params: DloPara
                        replace(params or DloParams(), reference_side_px=0.0), auto_min_explained, as_crop=True)
     _scale_instances(res.instances, w / size[0], h / size[1])
     if res.mask is not None:
-        res.mask = np.where(cv2.resize(res.mask, (w, h), interpolation=cv2.INTER_LINEAR) > 127, 255, 0).astype(np.uint8)
+        res.mask = resize_mask(res.mask, (w, h))
     extra = (time.perf_counter() - t0) * 1e3 - res.elapsed_ms.get("total", 0.0)  # the resizing
     res.elapsed_ms = {"segment": res.elapsed_ms.get("segment", 0.0) + extra,
                       "instances": res.elapsed_ms.get("instances", 0.0),

@@ -52,6 +52,11 @@ def check_image(rgb: Any) -> str | None:
     return None
 
 
+def resize_mask(mask: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A 0/255 mask resized to `size` (w, h): bilinear, then cut at half, so an edge moves by under a px."""
+    return np.where(cv2.resize(mask, size, interpolation=cv2.INTER_LINEAR) > 127, 255, 0).astype(np.uint8)
+
+
 def _clean(mask: np.ndarray, min_area: int, min_elongation: float) -> np.ndarray:
     """Drop components smaller than `min_area` px or less elongated (length²/area) than `min_elongation`.
 
@@ -150,8 +155,7 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
     fg = _clean(fg, min_area, min_elongation=6.0)  # compact blobs go whole, before they are cut into slivers
     fg = remove_thick(fg, max_cable_width_px * scale)
     fg = _clean(fg, min_area, min_elongation=6.0)
-    mask = cv2.resize(fg, (w, h), interpolation=cv2.INTER_LINEAR)
-    mask = np.where(mask > 127, 255, 0).astype(np.uint8)
+    mask = resize_mask(fg, (w, h))
     return SegmentationResult(ok=True, mask=mask, method="classical", elapsed_ms=(time.perf_counter() - t0) * 1e3)
 
 
