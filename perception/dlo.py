@@ -1171,7 +1171,7 @@ def _path_ends(lines: list[np.ndarray], dt_r: np.ndarray) -> tuple[np.ndarray, n
     L radii), ends ordered (path 0's start, its end, path 1's start, …)."""
     if not lines:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
-    rs = _median_along(dt_r, lines)
+    rs = _median_along(dt_r, lines, positive=True)
     r2 = np.repeat(rs, 2)
     dirs = _end_directions([pl for pl in lines for _ in (0, 1)], [True, False] * len(lines), skip=r2,
                            window=np.maximum(8.0, 4 * r2))
