@@ -66,6 +66,8 @@ class Tally:
         self.ious, self.count_ok, self.tp, self.n_pred, self.n_gt = [], [], 0, 0, 0
         self.errors: list[float] = []
         self.failures = 0
+        self.strays = self.frame_strays = 0  # predictions on no annotated cable; those with an end at the frame
+        self.count_ok_but_frame: list[bool] = []  # the count right once the strays at the frame are left out
 
     def add(self, mask, gt_mask, pred_lines, gt_lines):
         if mask is not None:
@@ -75,6 +77,10 @@ class Tally:
             self.ious.append(i / u if u else 1.0)
         s = score_instances(pred_lines, gt_lines)
         self.count_ok.append(len(pred_lines) == len(gt_lines))
+        at_frame = _ends_at_frame([pred_lines[k] for k in s.strays], gt_mask.shape)
+        self.strays += len(s.strays)
+        self.frame_strays += at_frame
+        self.count_ok_but_frame.append(len(pred_lines) - at_frame == len(gt_lines))
         self.tp += s.tp
         self.n_pred += s.n_pred
         self.n_gt += s.n_gt
@@ -86,6 +92,14 @@ class Tally:
         f1 = 2 * self.tp / (self.n_pred + self.n_gt) if self.n_pred + self.n_gt else 1.0
         err = f"{np.mean(self.errors):.2f}" if self.errors else "—"
         return [name, iou, miou, f"{np.mean(self.count_ok):.3f}", f"{f1:.3f}", err, str(self.failures)]
+
+
+def _ends_at_frame(lines, shape, share=0.02):
+    """How many of `lines` (px polylines) have an end within `share` of the image's longer side of its border
+    (the margin a loose end is measured against in perception.dlo)."""
+    h, w = shape[:2]
+    m = share * max(h, w)
+    return sum(any(min(x, y, w - 1 - x, h - 1 - y) <= m for x, y in (ln[0], ln[-1])) for ln in lines)
 
 
 def _table(title):
@@ -120,11 +134,15 @@ def _tally(seg_name, seg, frames, label, change=None, factor=1.0, cable_width=No
 
 
 def _score_segmenters(table, segmenters, frames, label):
-    """A row per segmenter (`_tally`); the auto row is named with how many images it gave to the learned one."""
+    """A row per segmenter (`_tally`); the auto row is named with how many images it gave to the learned one.
+    Returns the tallies by segmenter."""
+    tallies = {}
     for seg_name, seg in segmenters.items():
         t, _, used = _tally(seg_name, seg, frames, label)
         name = f"auto ({used['learned']}/{len(frames)} learned)" if seg_name == "auto" else seg_name
         table.add_row(*t.row(name))
+        tallies[seg_name] = t
+    return tallies
 
 
 def load_dev(limit=None):
@@ -156,9 +174,22 @@ def bench_real(segmenters, limit=None):
         r = extract_instances(gt_mask)
         oracle.failures += not r.ok
         oracle.add(None, gt_mask, [i.points for i in r.instances], lines)
-    _score_segmenters(table, segmenters, [(rgb, gt_mask, lines) for _, rgb, gt_mask, lines in items], "real")
+    tallies = _score_segmenters(table, segmenters, [(rgb, gt_mask, lines) for _, rgb, gt_mask, lines in items],
+                                "real")
     table.add_row(*oracle.row("ground-truth mask"))
     console.print(table)
+    # Where the count is lost: predictions on no annotated cable, and how many of them end at the frame (where
+    # the annotation leaves out many short cable ends). A diagnostic, not a figure to hold against the aim.
+    strays = Table(title="count acc, where it is lost (strays: instances on no annotated cable)")
+    for c in ("segmenter", "photos with a wrong count", "… right without the strays at the frame", "strays",
+              "… with an end at the frame", "count acc without them"):
+        strays.add_column(c)
+    for seg_name, t in tallies.items():
+        wrong = [not ok for ok in t.count_ok]
+        fixed = sum(w and ok for w, ok in zip(wrong, t.count_ok_but_frame))
+        strays.add_row(seg_name, str(sum(wrong)), str(fixed), str(t.strays), str(t.frame_strays),
+                       f"{np.mean(t.count_ok_but_frame):.3f}")
+    console.print(strays)
 
 
 def bench_resolution(segmenters, factors=(0.25, 0.5, 1.0, 2.0, 3.0), limit=None):

@@ -6,7 +6,8 @@ Definitions (fixed before looking at any figure):
   share of G's points (every 1 px) within `tol_px` of P, precision = share of P's points within `tol_px` of G.
   Pairs are matched one-to-one (Hungarian on 1 − F) and a match is a true positive when coverage and
   precision are both ≥ `min_share`. Instance F1 = 2·TP / (n_pred + n_gt). Count accuracy = share of images
-  whose predicted count equals the ground truth's.
+  whose predicted count equals the ground truth's. A stray is a prediction that lies on no ground-truth cable
+  (its precision below `stray_share` against every one): a false instance, or a cable the annotation left out.
 - centreline error: over true-positive pairs, the mean distance from P's points to G, leaving out the points
   of P that project beyond G's ends (an annotation that stops short of a cable's end is not a lateral error).
 """
@@ -48,6 +49,7 @@ class InstanceScore:
     n_gt: int
     tp: int
     centreline_errors: list[float] = field(default_factory=list)  # px, one per TP pair
+    strays: list[int] = field(default_factory=list)  # indices into `pred` of predictions on no ground-truth cable
 
     @property
     def f1(self) -> float:
@@ -55,12 +57,14 @@ class InstanceScore:
 
 
 def score_instances(pred: list[np.ndarray], gt: list[np.ndarray], tol_px: float = 5.0,
-                    min_share: float = 0.7) -> InstanceScore:
+                    min_share: float = 0.7, stray_share: float = 0.3) -> InstanceScore:
     """Match predicted to ground-truth centrelines (px polylines) and score them (see the module docstring)."""
-    P = [resample_polyline(p) for p in pred if len(p) >= 2]
+    kept = [k for k, p in enumerate(pred) if len(p) >= 2]
+    P = [resample_polyline(pred[k]) for k in kept]
     G = [resample_polyline(g) for g in gt if len(g) >= 2]
     score = InstanceScore(n_pred=len(P), n_gt=len(G), tp=0)
     if not P or not G:
+        score.strays = kept if not G else []
         return score
     cov = np.zeros((len(P), len(G)))
     prec = np.zeros((len(P), len(G)))
@@ -69,6 +73,7 @@ def score_instances(pred: list[np.ndarray], gt: list[np.ndarray], tol_px: float 
         for j, g in enumerate(G):
             prec[i, j] = _share_within(p, g, trees_g[j], tol_px)
             cov[i, j] = _share_within(g, p, trees_p[i], tol_px)
+    score.strays = [kept[i] for i in np.flatnonzero(prec.max(axis=1) < stray_share)]
     f = 2 * cov * prec / np.maximum(cov + prec, 1e-12)
     rows, cols = linear_sum_assignment(1 - f)
     for i, j in zip(rows, cols):

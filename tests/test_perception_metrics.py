@@ -30,6 +30,16 @@ def test_score_instances_counts_and_errors():
     assert sorted(s.centreline_errors) == pytest.approx([1.0, 2.0], abs=1e-6)
 
 
+def test_strays_are_the_predictions_on_no_annotated_cable():
+    # A half cable is no match but lies on an annotated cable; a line 100 px away, and one that only crosses an
+    # annotated cable, lie on none. A too-short prediction keeps its place in the indices.
+    gt = [_line(0, 0, 100, 0)]
+    pred = [_line(0, 0, 40, 0), np.zeros((1, 2)), _line(0, 100, 100, 100), _line(50, -50, 50, 50)]
+    assert score_instances(pred, gt).strays == [2, 3]
+    assert score_instances(pred, []).strays == [0, 2, 3]  # nothing annotated: every prediction strays
+    assert score_instances([], gt).strays == []
+
+
 def test_a_half_cable_is_not_a_match_and_an_overshoot_is_not_an_error():
     gt = [_line(0, 0, 100, 0)]
     assert score_instances([_line(0, 0, 40, 0)], gt).tp == 0
