@@ -1478,8 +1478,13 @@ def loose_ends_per_px(instances: list[CableInstance], shape: tuple[int, int], ma
 def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None,
               as_crop: bool = False) -> tuple[DloResult, float]:
     """One segmenter's `perceive_dlo`, and the share of its foreground that the accepted cables explain."""
-    from perception.segment import segment
+    from perception.segment import default_segmenter, segment
 
+    if method == "learned" and segmenter is None:
+        try:  # the shipped network, loaded once per process (≈ 2 s) before the clock starts: not this image's time
+            segmenter = default_segmenter()
+        except (FileNotFoundError, ValueError):
+            pass  # segment() reports why
     t0 = time.perf_counter()
     seg = segment(rgb, method=method, segmenter=segmenter, as_crop=as_crop)
     t1 = time.perf_counter()

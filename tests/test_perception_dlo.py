@@ -714,3 +714,20 @@ def test_a_path_end_reads_its_radius_where_the_path_lies_on_the_mask():
     path = np.stack([np.arange(20, 161, dtype=float), np.full(141, 100.0)], 1)
     _, _, radii = _path_ends([path], dt)
     assert 4.0 <= radii[0] <= 6.0  # (the distance transform at the centre of a 9 px band: 5.7)
+
+
+def test_loading_the_shipped_network_is_not_counted_in_an_images_time(monkeypatch):
+    # The first photo that needs the network pays for loading it (once per process); its elapsed_ms is its own
+    # processing. A load that takes 0.5 s (slowed here on purpose) does not show in the timings.
+    import perception.segment as segment_module
+    from perception.dlo import perceive_dlo
+
+    real = segment_module.default_segmenter()
+
+    def slow_load():
+        time.sleep(0.5)
+        return real
+
+    monkeypatch.setattr(segment_module, "default_segmenter", slow_load)
+    res = perceive_dlo(table_scene(0), method="learned")
+    assert res.ok and res.elapsed_ms["total"] < 400
