@@ -243,6 +243,31 @@ def bench_perturbed(segmenters, limit=None):
     console.print(t)
 
 
+def bench_orientation(segmenters, limit=None):
+    """The real dev photos turned a quarter (480×640, portrait) and mirrored, ground truth turned with them:
+    nothing in the pipeline should prefer one orientation of a view."""
+    def turned(rgb, gt, lines):
+        h = rgb.shape[0]
+        return (np.ascontiguousarray(np.rot90(rgb, -1)), np.ascontiguousarray(np.rot90(gt, -1)),
+                [np.stack([h - 1 - ln[:, 1], ln[:, 0]], 1) for ln in lines])
+
+    def mirrored(rgb, gt, lines):
+        w = rgb.shape[1]
+        return (np.ascontiguousarray(rgb[:, ::-1]), np.ascontiguousarray(gt[:, ::-1]),
+                [np.stack([w - 1 - ln[:, 0], ln[:, 1]], 1) for ln in lines])
+
+    frames = [(rgb, gt, lines) for _, rgb, gt, lines in load_dev(limit)]
+    t = Table(title=f"real photos turned and mirrored ({len(frames)} images)")
+    for c in ("segmenter", "view", "IoU (pooled)", "count acc", "instance F1", "centreline err px"):
+        t.add_column(c)
+    for seg_name, seg in segmenters.items():
+        for view, change in (("as taken", None), ("turned 90° (portrait)", turned), ("mirrored", mirrored)):
+            fr = frames if change is None else [change(*f) for f in frames]
+            row = _tally(seg_name, seg, fr, f"orientation/{view}")[0].row(seg_name)
+            t.add_row(seg_name, view, row[1], row[3], row[4], row[5])
+    console.print(t)
+
+
 def bench_sim(segmenters, n_cells=8):
     from cell.config import load_cell_config
     from cell.devices.sim import dataset_views, open_sim_cell
@@ -676,7 +701,7 @@ def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.j
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["all", "real", "resolution", "perturbed", "sim", "procedural", "thick", "shape3d", "tip",
+    ap.add_argument("--part", choices=["all", "real", "resolution", "perturbed", "orientation", "sim", "procedural", "thick", "shape3d", "tip",
                                            "scan", "speed"], default="all")
     ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
     ap.add_argument("--limit", type=int, default=None, help="only the first N real photos")
@@ -709,6 +734,8 @@ def main():
         bench_resolution(segs, limit=args.limit)
     if args.part in ("all", "perturbed"):
         bench_perturbed(segs, limit=args.limit)
+    if args.part in ("all", "orientation"):
+        bench_orientation(segs, limit=args.limit)
     if args.part in ("all", "sim"):
         bench_sim(segs)
     if args.part in ("all", "procedural"):
