@@ -20,7 +20,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
-from perception.dlo import point_to_polyline, resample_polyline
+from perception.curves import point_to_polyline, resample_polyline
 
 
 def mask_iou(pred: np.ndarray, gt: np.ndarray) -> tuple[int, int]:

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.dlo import point_to_polyline
+from perception.curves import point_to_polyline
 from perception.types import CableInstance, GripperCorrection, SideCorrection, TipEstimate
 
 

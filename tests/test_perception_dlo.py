@@ -448,7 +448,7 @@ def test_centre_on_mask_centres_several_cables_of_different_widths_in_one_call()
 def test_batched_spline_fit_equals_the_fit_of_each_path(knot_px):
     from scipy.interpolate import splev
 
-    from perception.dlo import _fit_spline, _fit_splines
+    from perception.curves import fit_spline, fit_splines
 
     rng = np.random.default_rng(3)
     lines = []
@@ -458,15 +458,15 @@ def test_batched_spline_fit_equals_the_fit_of_each_path(knot_px):
         steps = rng.uniform(0.3, 6, n)[:, None]
         lines.append(np.cumsum(np.stack([np.cos(heading), np.sin(heading)], 1) * steps, 0) + rng.normal(0, 0.3, (n, 2)))
     lines += [np.zeros((3, 2)), np.ones((1, 2)), np.array([[0.0, 0], [5, 0], [5, 0], [5, 0], [5, 0]])]
-    batched = _fit_splines(lines, 4.0, knot_px)
+    batched = fit_splines(lines, 4.0, knot_px)
     assert len(batched) == len(lines)
     with_nan = lines[0].copy()
     with_nan[len(with_nan) // 2] = np.nan
-    out, _, length = _fit_splines([with_nan], 4.0, knot_px)[0]
+    out, _, length = fit_splines([with_nan], 4.0, knot_px)[0]
     assert np.isfinite(out).all() and length > 0
     u = np.linspace(0, 1, 9)
     for line, (out, tck, length) in zip(lines, batched):
-        ref_out, ref_tck, ref_length = _fit_spline(line, 4.0, knot_px)
+        ref_out, ref_tck, ref_length = fit_spline(line, 4.0, knot_px)
         assert out.shape == ref_out.shape
         np.testing.assert_allclose(out, ref_out, atol=1e-8)
         assert length == pytest.approx(ref_length, abs=1e-8)
@@ -479,12 +479,12 @@ def test_batched_spline_fit_equals_the_fit_of_each_path(knot_px):
 def test_the_spline_stays_on_its_points_whatever_the_knot_spacing(knot_px):
     # Points 2.5–3 px apart (a walked end, or a path of a small image, whose knots are scaled down to 3 px):
     # with a knot for every point the least-squares system is near singular, and it once put points 10⁵ px away.
-    from perception.dlo import _fit_spline, _fit_splines, point_to_polyline
+    from perception.curves import fit_spline, fit_splines, point_to_polyline
 
     rng = np.random.default_rng(5)
     t = np.cumsum(rng.uniform(2.5, 3.1, 51))
     arc = np.stack([60 + 50 * np.cos(t / 50), 60 + 50 * np.sin(t / 50)], axis=1) + rng.normal(0, 0.3, (51, 2))
-    for out, tck, length in (_fit_spline(arc, 4.0, knot_px), _fit_splines([arc], 4.0, knot_px)[0]):
+    for out, tck, length in (fit_spline(arc, 4.0, knot_px), fit_splines([arc], 4.0, knot_px)[0]):
         assert np.isfinite(out).all()
         assert point_to_polyline(out, arc)[0].max() < 1.0
         assert length == pytest.approx(t[-1] - t[0], rel=0.05)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perception.dlo import point_to_polyline
+from perception.curves import point_to_polyline
 from perception.metrics import mask_iou, score_instances
 
 
