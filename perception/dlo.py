@@ -834,8 +834,9 @@ def contrast_support(instances: list[CableInstance], rgb: np.ndarray, min_contra
     share where its two sides are alike — within `min_contrast` of each other).
 
     At the instances' points (every `spacing_px` along the spline), the (3×3-averaged) colour on the
-    centreline is compared in Lab (L weighted 0.6, so that shading counts less than hue) with the colours one
-    radius + `gap_px` to the left and to the right; a point supports the cable when the centre colour is farther
+    centreline — or, where that does not differ, the nearer to the sides of the colours half a radius to either
+    side of it (the flanks of a highlight along the middle) — is compared in Lab (L weighted 0.6, so that shading counts less than hue) with the colours one
+    radius + `gap_px` to the left and to the right; a point supports the cable when that colour is farther
     than `min_contrast` from every mix of the two side colours. A cable lying on a surface differs from it on
     both sides; a step edge (a table or a sheet of paper ending) or a shadow's border is one side, the other, or
     a blend of the two across the blurred transition. All cables are sampled at once.
@@ -848,23 +849,36 @@ def contrast_support(instances: list[CableInstance], rgb: np.ndarray, min_contra
     t = c[np.minimum(idx + 1, start + np.repeat(sizes, sizes) - 1)] - c[np.maximum(idx - 1, start)]
     t = t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
     nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
-    off = np.repeat([inst.radius_px + gap_px for inst in instances], sizes)
+    radius = np.repeat([inst.radius_px for inst in instances], sizes)
+    off = radius + gap_px
     d, alike, _ = _side_contrast(rgb, c, nrm, off, min_contrast)
+    # A glossy cable's highlight runs along its middle and can be the surface's colour (a white streak on a
+    # white table): where the centre does not differ, the cable's colour on both flanks of the streak, half a
+    # radius to either side, does.
+    weak = np.flatnonzero(d <= min_contrast)
+    if len(weak):
+        both = np.concatenate([weak, weak])  # both flanks in one sampling
+        half = radius[weak] / 2
+        flanks = _side_contrast(rgb, c[both], nrm[both], off[both], min_contrast,
+                                shift=np.concatenate([half, -half]))[0]
+        d[weak] = np.maximum(d[weak], np.minimum(flanks[:len(weak)], flanks[len(weak):]))
     first = np.cumsum(sizes) - sizes
     return (np.add.reduceat((d > min_contrast).astype(np.float64), first) / sizes,
             np.add.reduceat(alike.astype(np.float64), first) / sizes)
 
 
 def _side_contrast(rgb: np.ndarray, centre: np.ndarray, normal: np.ndarray, off: np.ndarray,
-                   min_contrast: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   min_contrast: float, shift: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """At points (N×2 px) with unit normals, the Lab distance (L weighted 0.6) of the 3×3-averaged colour at the
     point from the segment between the colours `off` px to its left and right, whether those two are alike
     (within `min_contrast`), and the point's own (weighted) Lab colour. The distance is the one from both sides
-    when they are alike, ≈ 0 across a blurred step edge, whose middle is a mix of the two sides. Only the
-    sampled pixels are filtered and converted."""
+    when they are alike, ≈ 0 across a blurred step edge, whose middle is a mix of the two sides. `shift` (px
+    along the normal, per point) moves where the point's own colour is read, not its sides. Only the sampled
+    pixels are filtered and converted."""
     h, w = rgb.shape[:2]
     n = len(centre)
-    pts = np.concatenate([centre, centre + normal * off[:, None], centre - normal * off[:, None]])
+    own = centre if shift is None else centre + normal * shift[:, None]
+    pts = np.concatenate([own, centre + normal * off[:, None], centre - normal * off[:, None]])
     xy = np.clip(np.round(pts).astype(int), 1, [w - 2, h - 2])
     flat = np.ascontiguousarray(rgb).reshape(-1, 3)
     lin = xy[:, 1] * w + xy[:, 0]

@@ -731,3 +731,22 @@ def test_loading_the_shipped_network_is_not_counted_in_an_images_time(monkeypatc
     monkeypatch.setattr(segment_module, "default_segmenter", slow_load)
     res = perceive_dlo(table_scene(0), method="learned")
     assert res.ok and res.elapsed_ms["total"] < 400
+
+
+def test_glossy_cables_on_a_white_table_are_kept():
+    # Two 12 px cables whose specular highlight, a white streak 3 px wide along their middle, is the colour of
+    # the white table they lie on: the contrast check reads the colour beside the highlight, not only on it
+    # (it dropped both cables before).
+    from perception.dlo import perceive_dlo
+
+    t = np.linspace(0, 1, 300)
+    img = np.full((480, 640, 3), (235, 235, 230), np.uint8)
+    for c, colour in ((np.stack([40 + 560 * t, 240 + 150 * np.sin(4 * t)], 1), (150, 20, 20)),
+                      (np.stack([320 + 200 * np.sin(3 * t), 20 + 440 * t], 1), (20, 40, 140))):
+        cv2.polylines(img, [np.round(c * 16).astype(np.int32).reshape(-1, 1, 2)], False, colour, 12, cv2.LINE_AA, 4)
+        streak = np.round((c + [0, -1.8]) * 16).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(img, [streak], False, (250, 250, 250), 3, cv2.LINE_AA, 4)
+    img = cv2.GaussianBlur(img, (0, 0), 0.8)
+    for method in ("classical", "learned"):
+        res = perceive_dlo(img, method=method)
+        assert res.ok and len(res.instances) == 2, (method, res.reason)
