@@ -11,6 +11,7 @@ Parts:
 - resolution: the real photos resized to 160×120 … 1920×1440 and scored in the 640×480 frame: the same view at
   another resolution should give the same cables (and cost about the same).
 - perturbed: the real photos darker, overexposed, under gamma, a colour cast, uneven light, noise and defocus.
+- orientation: the real photos turned to portrait and mirrored, their annotation with them.
 - sim: frames of the MuJoCo cell (held-out seeds) with ground-truth masks and centrelines: the same figures.
 - procedural: 60 held-out procedural scenes (textured, cluttered backgrounds; models.synth) at 640×480: the same.
 - thick: cables wider than the segmenters are made for (procedural scenes of 20–40 px cables, the dev photos'
@@ -46,7 +47,7 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from models.synth import _background, _clutter, _degrade  # noqa: E402  (procedural backgrounds for renders)
-from perception.dlo import DloParams, extract_instances, perceive_dlo  # noqa: E402
+from perception.dlo import DloParams, _near_border, extract_instances, perceive_dlo  # noqa: E402
 from perception.metrics import mask_iou, score_instances  # noqa: E402
 from perception.segment import LearnedSegmenter  # noqa: E402
 from perception.tip import gripper_camera_correction, grasped_instance, select_tip, side_camera_correction  # noqa: E402
@@ -98,8 +99,7 @@ def _ends_at_frame(lines, shape, share=0.02):
     """How many of `lines` (px polylines) have an end within `share` of the image's longer side of its border
     (the margin a loose end is measured against in perception.dlo)."""
     h, w = shape[:2]
-    m = share * max(h, w)
-    return sum(any(min(x, y, w - 1 - x, h - 1 - y) <= m for x, y in (ln[0], ln[-1])) for ln in lines)
+    return sum(bool(_near_border(np.array([ln[0], ln[-1]], float), w, h, share * max(h, w)).any()) for ln in lines)
 
 
 def _table(title):
@@ -109,17 +109,17 @@ def _table(title):
     return t
 
 
-def _tally(seg_name, seg, frames, label, change=None, factor=1.0, cable_width=None):
+def _tally(seg_name, seg, frames, label, factor=1.0, cable_width=None):
     """Each frame (rgb, ground-truth mask, centrelines) through `perceive_dlo`, pooled: (Tally, total ms per frame,
-    how often each segmenter ran). `change` alters the image first; `factor` resizes it, and the result is
-    mapped back to the frame's own pixels before scoring; `cable_width` is perceive_dlo's `cable_width_px`.
+    how often each segmenter ran). `factor` resizes the image, and the result is mapped back to the frame's own
+    pixels before scoring; `cable_width` is perceive_dlo's `cable_width_px`.
     An image without a result counts with an empty mask (its cable pixels are missed, not left out)."""
     t, ms, used = Tally(), [], collections.Counter()
     for rgb, gt, lines in track(frames, description=f"{label}/{seg_name}", console=console):
-        view = change(rgb) if change is not None else rgb
+        view = rgb
         if factor != 1.0:
             size = (int(round(rgb.shape[1] * factor)), int(round(rgb.shape[0] * factor)))
-            view = cv2.resize(view, size, interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_CUBIC)
+            view = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_CUBIC)
         r = perceive_dlo(view, segmenter=seg, method=seg_name, cable_width_px=cable_width)
         ms.append(r.elapsed_ms["total"])
         used[r.segmenter] += 1
@@ -229,18 +229,28 @@ def _perturbations():
     }
 
 
+def _variants_table(title, column, segmenters, frames, variants, label):
+    """A row per segmenter and variant of the frames: `variants` maps a name to a change of a frame (rgb,
+    ground-truth mask, centrelines) → frame, None for the frames as they are."""
+    t = Table(title=title)
+    for c in ("segmenter", column, "IoU (pooled)", "count acc", "instance F1", "centreline err px"):
+        t.add_column(c)
+    for seg_name, seg in segmenters.items():
+        for name, change in variants.items():
+            fr = frames if change is None else [change(*f) for f in frames]
+            row = _tally(seg_name, seg, fr, f"{label}/{name}")[0].row(seg_name)
+            t.add_row(seg_name, name, row[1], row[3], row[4], row[5])
+    console.print(t)
+
+
 def bench_perturbed(segmenters, limit=None):
     """The real dev photos under lighting and camera changes (`_perturbations`), end to end: how much of each
     figure survives conditions the photos were not taken in."""
     frames = [(rgb, gt, lines) for _, rgb, gt, lines in load_dev(limit)]
-    t = Table(title=f"real photos under other lighting and optics ({len(frames)} images, 640×480)")
-    for c in ("segmenter", "condition", "IoU (pooled)", "count acc", "instance F1", "centreline err px"):
-        t.add_column(c)
-    for seg_name, seg in segmenters.items():
-        for cond, change in _perturbations().items():
-            row = _tally(seg_name, seg, frames, f"perturbed/{cond}", change=change)[0].row(seg_name)
-            t.add_row(seg_name, cond, row[1], row[3], row[4], row[5])
-    console.print(t)
+    variants = {cond: (lambda rgb, gt, lines, change=change: (change(rgb), gt, lines))
+                for cond, change in _perturbations().items()}
+    _variants_table(f"real photos under other lighting and optics ({len(frames)} images, 640×480)", "condition",
+                    segmenters, frames, variants, "perturbed")
 
 
 def bench_orientation(segmenters, limit=None):
@@ -257,15 +267,8 @@ def bench_orientation(segmenters, limit=None):
                 [np.stack([w - 1 - ln[:, 0], ln[:, 1]], 1) for ln in lines])
 
     frames = [(rgb, gt, lines) for _, rgb, gt, lines in load_dev(limit)]
-    t = Table(title=f"real photos turned and mirrored ({len(frames)} images)")
-    for c in ("segmenter", "view", "IoU (pooled)", "count acc", "instance F1", "centreline err px"):
-        t.add_column(c)
-    for seg_name, seg in segmenters.items():
-        for view, change in (("as taken", None), ("turned 90° (portrait)", turned), ("mirrored", mirrored)):
-            fr = frames if change is None else [change(*f) for f in frames]
-            row = _tally(seg_name, seg, fr, f"orientation/{view}")[0].row(seg_name)
-            t.add_row(seg_name, view, row[1], row[3], row[4], row[5])
-    console.print(t)
+    _variants_table(f"real photos turned and mirrored ({len(frames)} images)", "view", segmenters, frames,
+                    {"as taken": None, "turned 90° (portrait)": turned, "mirrored": mirrored}, "orientation")
 
 
 def bench_sim(segmenters, n_cells=8):
