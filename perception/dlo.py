@@ -835,9 +835,9 @@ def contrast_support(instances: list[CableInstance], rgb: np.ndarray, min_contra
 
     At the instances' points (every `spacing_px` along the spline), the (3×3-averaged) colour on the
     centreline — or, where that does not differ, the nearer to the sides of the colours half a radius to either
-    side of it (the flanks of a highlight along the middle) — is compared in Lab (L weighted 0.6, so that shading counts less than hue) with the colours one
-    radius + `gap_px` to the left and to the right; a point supports the cable when that colour is farther
-    than `min_contrast` from every mix of the two side colours. A cable lying on a surface differs from it on
+    side of it (the flanks of a highlight along the middle) — is compared in Lab (L weighted 0.6, so that
+    shading counts less than hue) with the colours one radius + `gap_px` to the left and to the right; a point
+    supports the cable when that colour is farther than `min_contrast` from every mix of the two side colours. A cable lying on a surface differs from it on
     both sides; a step edge (a table or a sheet of paper ending) or a shadow's border is one side, the other, or
     a blend of the two across the blurred transition. All cables are sampled at once.
     """
@@ -1280,19 +1280,16 @@ def loose_ends_per_px(instances: list[CableInstance], shape: tuple[int, int], ma
 def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None,
               as_crop: bool = False) -> tuple[DloResult, float]:
     """One segmenter's `perceive_dlo`, and the share of its foreground that the accepted cables explain."""
-    from perception.segment import default_segmenter, segment
+    from perception.segment import segment
 
-    if method == "learned" and segmenter is None:
-        try:  # the shipped network, loaded once per process (≈ 2 s) before the clock starts: not this image's time
-            segmenter = default_segmenter()
-        except (FileNotFoundError, ValueError):
-            pass  # segment() reports why
-    t0 = time.perf_counter()
     seg = segment(rgb, method=method, segmenter=segmenter, as_crop=as_crop)
+    # The segmenter's own time: loading the shipped network (≈ 2 s, once per process, for the first image that
+    # needs it) is not this image's.
+    seg_ms = seg.elapsed_ms
     t1 = time.perf_counter()
     if not seg.ok:
         res = DloResult.failure(seg.reason or "segmentation failed",
-                                elapsed_ms={"segment": (t1 - t0) * 1e3, "instances": 0.0, "total": (t1 - t0) * 1e3})
+                                elapsed_ms={"segment": seg_ms, "instances": 0.0, "total": seg_ms})
         res.segmenter = method
         return res, 0.0
     res = extract_instances(seg.mask, rgb, params)
@@ -1307,5 +1304,5 @@ def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | 
         res.mask = seg.mask
     res.segmenter = seg.method or method
     t2 = time.perf_counter()
-    res.elapsed_ms = {"segment": (t1 - t0) * 1e3, "instances": (t2 - t1) * 1e3, "total": (t2 - t0) * 1e3}
+    res.elapsed_ms = {"segment": seg_ms, "instances": (t2 - t1) * 1e3, "total": seg_ms + (t2 - t1) * 1e3}
     return res, explained
