@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from perception.dlo import DloParams, extract_instances
-from photos import table_scene, thick_scene
+from photos import table_curves, table_scene, thick_scene
 
 
 def _curve(kind: str, n: int = 400) -> np.ndarray:
@@ -654,9 +654,7 @@ def test_cables_wider_than_the_segmenters_are_made_for_are_read_at_their_width()
 def _table_cables_mask(x_end: float = 580.0) -> np.ndarray:
     """The mask of `table_scene`'s two cables, from x = 60 to `x_end`."""
     mask = np.zeros((480, 640), np.uint8)
-    t = np.linspace(0, 1, 300)
-    for k in range(2):
-        pts = np.stack([60 + 520 * t, 150 + 180 * k + 60 * np.sin(2 * np.pi * t + k)], axis=1)
+    for pts in table_curves():
         pts = pts[pts[:, 0] <= x_end]
         cv2.polylines(mask, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], False, 255, 9)
     return mask
