@@ -1248,17 +1248,20 @@ def _perceive_wide(rgb: np.ndarray, segmenter: Any, method: str, params: DloPara
     t0 = time.perf_counter()
     f = REFERENCE_CABLE_WIDTH_PX / cable_width_px
     size = (max(16, int(round(w * f))), max(16, int(round(h * f))))
+    small = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+    resizing = time.perf_counter() - t0
     # The resized image is smaller than the reference view, and its px are that view's px (cables as wide):
     # it is read as a cut from such a view, every size as it is, not as a coarser view of the whole scene.
-    res = _perceive_by(cv2.resize(rgb, size, interpolation=cv2.INTER_AREA), segmenter, method,
-                       replace(params or DloParams(), reference_side_px=0.0), auto_min_explained, as_crop=True)
+    res = _perceive_by(small, segmenter, method, replace(params or DloParams(), reference_side_px=0.0),
+                       auto_min_explained, as_crop=True)
+    t1 = time.perf_counter()
     _scale_instances(res.instances, w / size[0], h / size[1])
     if res.mask is not None:
         res.mask = resize_mask(res.mask, (w, h))
-    extra = (time.perf_counter() - t0) * 1e3 - res.elapsed_ms.get("total", 0.0)  # the resizing
+    extra = (resizing + time.perf_counter() - t1) * 1e3  # the resizing, down and back (counted as segmentation)
     res.elapsed_ms = {"segment": res.elapsed_ms.get("segment", 0.0) + extra,
                       "instances": res.elapsed_ms.get("instances", 0.0),
-                      "total": (time.perf_counter() - t0) * 1e3}
+                      "total": res.elapsed_ms.get("total", 0.0) + extra}
     return res
 
 

@@ -729,6 +729,8 @@ def test_loading_the_shipped_network_is_not_counted_in_an_images_time(monkeypatc
     monkeypatch.setattr(segment_module, "default_segmenter", slow_load)
     res = perceive_dlo(table_scene(0), method="learned")
     assert res.ok and res.elapsed_ms["total"] < 400
+    res = perceive_dlo(thick_scene(36)[0], method="learned", cable_width_px=36)  # read at another size
+    assert res.ok and res.elapsed_ms["total"] < 400
 
 
 def test_glossy_cables_on_a_white_table_are_kept():
