@@ -453,11 +453,55 @@ def _scale_instances(instances: list[CableInstance], fx: float, fy: float) -> No
 
 
 def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: float) -> DloResult:
+    """The stages of the module docstring, 1–6, on a checked mask of the reference view's scale."""
     h, w = m.shape
     m255 = m.astype(np.uint8) * np.uint8(255)  # for the distance transform, the skeleton and the result
     dt = cv2.distanceTransform(m255, cv2.DIST_L2, 5)
     radius_est = 2.0 * float(dt.sum()) / max(1, np.count_nonzero(m))
     half = radius_est >= p.half_res_min_radius_px and min(h, w) >= 64
+    segs = _segments(m, m255, dt, half, deadline)
+    if isinstance(segs, str):
+        return DloResult.failure(segs)
+    clusters = _prune_and_cluster(segs, p)
+    cost = _PairingCost(segs, clusters, rgb, p, deadline)
+    _merge_shallow_crossings(segs, clusters, cost, p)
+    partner, crossings = _pair_ends(clusters, cost, deadline)
+    polylines = _chain(segs, clusters.alive, partner)
+
+    # The radius is read off `dt_r`: a half-resolution skeleton of a band an odd number of px wide lies 1.5 px
+    # off its middle, where the distance transform reads 1.5 px short; its largest value within 2 px is the
+    # radius (along a cable it is flat, so this adds nothing at the middle).
+    dt_r = cv2.dilate(dt, np.ones((5, 5), np.uint8)) if half else dt
+    polylines = _bridge_gaps(polylines, dt, dt_r, p, deadline)
+    walked = [0.0] * len(polylines)  # px each path gained by walking on past the mask
+    if rgb is not None:
+        polylines, walked = _follow_the_photo(polylines, rgb, m, dt_r, p, deadline)
+    paths_r, walked = _trim_and_regrow(polylines, walked, m, dt_r, p, deadline)
+    if p.subpixel:
+        paths_r = _centre_paths(paths_r, m.astype(np.float32))
+    instances = _cable_instances(paths_r, walked, rgb, p, (h, w))
+    if not instances:
+        return DloResult.failure("no cable in the image (no centreline longer than "
+                                 f"{p.min_length_px:.0f} px)", mask=m255)
+    return DloResult(ok=True, instances=instances, mask=m255, crossings=crossings)
+
+
+@dataclass
+class _Segments:
+    """The skeleton graph cut at its junctions: simple segments and the junction clusters at their ends."""
+
+    pix: list[np.ndarray]  # per segment, its ordered skeleton pixel ids
+    pts: list[np.ndarray]  # per segment, those pixels' centres (x, y) in the mask's px
+    length: list[float]  # per segment, px
+    end_cluster: list[list[int]]  # per segment, the junction cluster at each of its two ends (-1: a free end)
+    rad_px: np.ndarray  # per skeleton pixel, the distance transform there
+    cluster_r: np.ndarray  # per junction cluster, its largest radius
+    n_clusters: int
+
+
+def _segments(m: np.ndarray, m255: np.ndarray, dt: np.ndarray, half: bool, deadline: float) -> _Segments | str:
+    """Stages 1–2 and the cut of stage 3: the mask's skeleton graph as segments; a str is why there are none."""
+    h, w = m.shape
     if half:
         work = cv2.resize(m255, (w // 2, h // 2), interpolation=cv2.INTER_AREA) > 100
     else:
@@ -469,7 +513,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     ys, xs, adj, e_r, e_c = _graph(skel)
     n = len(ys)
     if n < 2:
-        return DloResult.failure("no cable in the image (the mask has no centreline)")
+        return "no cable in the image (the mask has no centreline)"
     # Pixel centres of the half-resolution grid map to (2x + 0.5, 2y + 0.5) in the full image.
     coords = np.stack([xs, ys], axis=1).astype(np.float64)
     if half:
@@ -479,8 +523,8 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     cxy = np.clip(np.round(coords).astype(int), 0, [w - 1, h - 1])
     rad_px = dt[cxy[:, 1], cxy[:, 0]]
 
-    # --- segments: the graph without junction pixels; junction clusters: connected junction pixels ---
-    # (both subgraphs built from the edge list: slicing the sparse matrix costs more than the rest)
+    # Segments: the graph without junction pixels; junction clusters: connected junction pixels (both
+    # subgraphs built from the edge list: slicing the sparse matrix costs more than the rest).
     nj = ~junction
     sub_ids = np.nonzero(nj)[0]
     jid = np.nonzero(junction)[0]
@@ -517,7 +561,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     by_seg = np.lexsort((hop, seg_lab))
     bounds = np.searchsorted(seg_lab[by_seg], np.arange(n_seg + 1))
     if n_seg == 0:
-        return DloResult.failure("no cable in the image (the mask's centreline is all junctions)")
+        return "no cable in the image (the mask's centreline is all junctions)"
     ordered = sub_ids[by_seg]
     segments: list[np.ndarray] = np.split(ordered, bounds[1:-1])  # ordered full-graph pixel ids
     for s_i in np.nonzero(~open_seg & (np.diff(bounds) > 1))[0]:  # closed loops: walk them
@@ -530,7 +574,6 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     step = np.hypot(*np.diff(coords[flat], axis=0).T)
     cum = np.concatenate([[0.0], np.cumsum(step)])
     seg_len = (cum[bounds[1:] - 1] - cum[bounds[:-1]]).tolist()
-    seg_pts = [coords[pix] for pix in segments]
     # Segment ends → the junction clusters they touch: min cluster id, or -1 for a free end (a single pixel
     # between junctions attaches to up to two: the smallest and the largest id).
     first = np.array([pix[0] for pix in segments])
@@ -551,16 +594,31 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     lo_b, _ = touching(last)
     single = np.array([len(pix) == 1 for pix in segments])
     end_b = np.where(single, np.where(hi_a != lo_a, hi_a, -1), lo_b)
-    seg_end_cl = np.stack([lo_a, end_b], axis=1).tolist()
-
-    uf = _UnionFind(max(1, n_j))
     cluster_r = np.zeros(max(1, n_j))
     if n_j:
         np.maximum.at(cluster_r, j_lab, rad_px[jid])
-    alive = [True] * len(segments)
-    # Spur pruning and crossing merging.
-    for s_i, (ea, eb) in enumerate(seg_end_cl):
-        L = seg_len[s_i]
+    return _Segments(pix=segments, pts=[coords[pix] for pix in segments], length=seg_len,
+                     end_cluster=np.stack([lo_a, end_b], axis=1).tolist(), rad_px=rad_px, cluster_r=cluster_r,
+                     n_clusters=n_j)
+
+
+@dataclass
+class _Clusters:
+    """Junction clusters merged by a union-find, and the segment ends that meet at each merged one."""
+
+    uf: _UnionFind
+    alive: list[bool]  # per segment: False once pruned (a spur) or merged away (a bridge inside a crossing)
+    ends_at: dict[int, list[tuple[int, int]]]  # merged cluster (its root) → its (segment, side 0|1) ends
+    radius: dict[int, float]  # merged cluster → its largest junction radius
+
+
+def _prune_and_cluster(segs: _Segments, p: DloParams) -> _Clusters:
+    """Stage 3: spurs pruned, junctions joined by a short bridge merged into one crossing cluster."""
+    uf = _UnionFind(max(1, segs.n_clusters))
+    cluster_r = segs.cluster_r
+    alive = [True] * len(segs.pix)
+    for s_i, (ea, eb) in enumerate(segs.end_cluster):
+        L = segs.length[s_i]
         if (ea < 0) != (eb < 0):
             cl = ea if ea >= 0 else eb
             if L < p.spur_factor * cluster_r[cl] + 3:
@@ -573,47 +631,46 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
             alive[s_i] = False
         elif ea >= 0 and ea == eb and L < p.merge_factor * cluster_r[ea] + 3:
             alive[s_i] = False  # a tiny loop inside a junction (hole in the mask)
-
-    # Ends per merged cluster.
     ends_at: dict[int, list[tuple[int, int]]] = {}
-    for s_i, (ea, eb) in enumerate(seg_end_cl):
+    for s_i, (ea, eb) in enumerate(segs.end_cluster):
         if not alive[s_i]:
             continue
         for side, cl in ((0, ea), (1, eb)):
             if cl >= 0:
                 ends_at.setdefault(uf.find(cl), []).append((s_i, side))
-
-    use_rgb = rgb is not None  # extract_instances left out an image it cannot use
-
-    merged_r: dict[int, float] = {}  # merged cluster → its largest junction radius
-    for c in range(n_j):
+    radius: dict[int, float] = {}
+    for c in range(segs.n_clusters):
         root = uf.find(c)
-        merged_r[root] = max(merged_r.get(root, 0.0), float(cluster_r[c]))
-    partner: dict[tuple[int, int], tuple[int, int]] = {}
-    crossings = 0
-    # A bridge between two junction clusters longer than the merge rule above may still be the overlap of two
-    # cables crossing at a shallow angle (two Y's); it is merged when pairing the ends of both clusters
-    # together costs less than pairing each cluster on its own (the bridge's ends then belong to nobody).
-    bridges = sorted((seg_len[s_i], s_i) for s_i, (ea, eb) in enumerate(seg_end_cl)
-                     if alive[s_i] and ea >= 0 and eb >= 0 and uf.find(ea) != uf.find(eb)
-                     and seg_len[s_i] < p.bridge_factor * float(np.median(rad_px[segments[s_i]])) + 3)
-    crossing_ends = [(cl, s_i, side) for cl, ends in ends_at.items() if len(ends) >= 2 for s_i, side in ends]
-    if crossing_ends:
-        r_end = np.array([max(1.0, merged_r.get(cl, 1.0)) for cl, _, _ in crossing_ends])
-        all_dirs = _end_directions([seg_pts[s_i] for _, s_i, _ in crossing_ends],
-                                   [side == 0 for _, _, side in crossing_ends], skip=r_end,
-                                   window=np.maximum(8.0, 3.0 * r_end))
-        dir_of = {(s_i, side): d for (_, s_i, side), d in zip(crossing_ends, all_dirs)}
-        if use_rgb:
-            all_cols = _end_colours(rgb, [seg_pts[s_i] for _, s_i, _ in crossing_ends],
-                                    [side == 0 for _, _, side in crossing_ends], np.maximum(8.0, 4 * r_end))
-            col_of = {(s_i, side): c for (_, s_i, side), c in zip(crossing_ends, all_cols)}
+        radius[root] = max(radius.get(root, 0.0), float(cluster_r[c]))
+    return _Clusters(uf=uf, alive=alive, ends_at=ends_at, radius=radius)
 
-    def pairing(ends: list[tuple[int, int]]) -> tuple[list[tuple[int, int]], float]:
+
+class _PairingCost:
+    """Stage 4's cost of pairing the segment ends at a crossing cluster; the inward direction (and, with an
+    image, the colour) of every end at a cluster of two or more is read once, up front."""
+
+    def __init__(self, segs: _Segments, cl: _Clusters, rgb: np.ndarray | None, p: DloParams, deadline: float):
+        self.segs, self.rgb, self.p, self.deadline = segs, rgb, p, deadline
+        crossing_ends = [(c, s_i, side) for c, ends in cl.ends_at.items() if len(ends) >= 2 for s_i, side in ends]
+        self.direction: dict[tuple[int, int], np.ndarray] = {}
+        self.colour: dict[tuple[int, int], np.ndarray] = {}
+        if not crossing_ends:
+            return
+        r_end = np.array([max(1.0, cl.radius.get(c, 1.0)) for c, _, _ in crossing_ends])
+        lines = [segs.pts[s_i] for _, s_i, _ in crossing_ends]
+        at_start = [side == 0 for _, _, side in crossing_ends]
+        dirs = _end_directions(lines, at_start, skip=r_end, window=np.maximum(8.0, 3.0 * r_end))
+        self.direction = {(s_i, side): d for (_, s_i, side), d in zip(crossing_ends, dirs)}
+        if rgb is not None:
+            cols = _end_colours(rgb, lines, at_start, np.maximum(8.0, 4 * r_end))
+            self.colour = {(s_i, side): c for (_, s_i, side), c in zip(crossing_ends, cols)}
+
+    def __call__(self, ends: list[tuple[int, int]]) -> tuple[list[tuple[int, int]], float]:
         """The cheapest pairing of these ends (indices into `ends`) and its cost: bending + ½ misalignment with
         the chord between the ends (+ the colour difference) per pair, `unpaired_cost` per free end."""
-        dirs = np.array([dir_of[e] for e in ends])
-        tips = np.array([seg_pts[s_i][0] if side == 0 else seg_pts[s_i][-1] for s_i, side in ends])
+        p, pts = self.p, self.segs.pts
+        dirs = np.array([self.direction[e] for e in ends])
+        tips = np.array([pts[s_i][0] if side == 0 else pts[s_i][-1] for s_i, side in ends])
         bend = (1.0 + dirs @ dirs.T) / 2.0
         chord = tips[None, :, :] - tips[:, None, :]  # [i, j] = tip j − tip i
         cn = np.hypot(chord[..., 0], chord[..., 1])
@@ -621,52 +678,70 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         align = np.where(cn > 1.0, ((1 - (dirs[:, None, :] * u).sum(-1)) + (1 + (dirs[None, :, :] * u).sum(-1))) / 4.0,
                          0.0)
         cost = bend + 0.5 * align
-        if use_rgb:
-            cols = np.array([col_of[e] for e in ends])
+        if self.rgb is not None:
+            cols = np.array([self.colour[e] for e in ends])
             cdist = np.linalg.norm(cols[:, None, :] - cols[None, :, :], axis=2)
             cost += p.colour_weight * np.minimum(1.0, cdist / 60.0)
         seg_of = np.array([s_i for s_i, _ in ends])
-        short = np.array([len(seg_pts[s_i]) < 3 for s_i in seg_of])
+        short = np.array([len(pts[s_i]) < 3 for s_i in seg_of])
         cost[(seg_of[:, None] == seg_of[None, :]) & short[:, None]] = np.inf  # a segment's two ends, too short
         np.fill_diagonal(cost, np.inf)
-        pairs = _best_pairing(cost, p.unpaired_cost, p.max_pair_cost, deadline)
+        pairs = _best_pairing(cost, p.unpaired_cost, p.max_pair_cost, self.deadline)
         total = sum(cost[i, j] for i, j in pairs) + p.unpaired_cost * (len(ends) - 2 * len(pairs))
         return pairs, float(total)
 
+
+def _merge_shallow_crossings(segs: _Segments, cl: _Clusters, cost: _PairingCost, p: DloParams) -> None:
+    """A bridge between two junction clusters longer than the merge rule of `_prune_and_cluster` may still be
+    the overlap of two cables crossing at a shallow angle (two Y's); it is merged (in `cl`, in place) when
+    pairing the ends of both clusters together costs less than pairing each cluster on its own (the bridge's
+    ends then belong to nobody)."""
+    uf, ends_at = cl.uf, cl.ends_at
+    bridges = sorted((segs.length[s_i], s_i) for s_i, (ea, eb) in enumerate(segs.end_cluster)
+                     if cl.alive[s_i] and ea >= 0 and eb >= 0 and uf.find(ea) != uf.find(eb)
+                     and segs.length[s_i] < p.bridge_factor * float(np.median(segs.rad_px[segs.pix[s_i]])) + 3)
     for _, s_i in bridges:
-        ca, cb = (uf.find(c) for c in seg_end_cl[s_i])
+        ca, cb = (uf.find(c) for c in segs.end_cluster[s_i])
         if ca == cb or len(ends_at.get(ca, ())) < 2 or len(ends_at.get(cb, ())) < 2:
             continue
         joint = [e for e in ends_at[ca] + ends_at[cb] if e[0] != s_i]
         if len(joint) > 8:
             continue
-        if pairing(joint)[1] + p.unpaired_cost < pairing(ends_at[ca])[1] + pairing(ends_at[cb])[1]:
-            alive[s_i] = False
+        if cost(joint)[1] + p.unpaired_cost < cost(ends_at[ca])[1] + cost(ends_at[cb])[1]:
+            cl.alive[s_i] = False
             uf.union(ca, cb)
             root = uf.find(ca)
-            merged_r[root] = max(merged_r[ca], merged_r[cb])
+            cl.radius[root] = max(cl.radius[ca], cl.radius[cb])
             del ends_at[ca], ends_at[cb]
             ends_at[root] = joint
 
-    for cl, ends in ends_at.items():
+
+def _pair_ends(cl: _Clusters, cost: _PairingCost, deadline: float) -> tuple[dict, int]:
+    """Stage 4: each cluster's ends paired at the least cost; (end → the end it continues into, the number of
+    clusters where two or more cables cross)."""
+    partner: dict[tuple[int, int], tuple[int, int]] = {}
+    crossings = 0
+    for ends in cl.ends_at.values():
         if time.perf_counter() > deadline:
             raise _Timeout
         if len(ends) < 2:
             continue
-        pairs, _ = pairing(ends)
+        pairs, _ = cost(ends)
         if len(pairs) >= 2:
             crossings += 1
         for i, j in pairs:
             partner[ends[i]] = ends[j]
             partner[ends[j]] = ends[i]
+    return partner, crossings
 
-    # Chain segments into paths.
+
+def _chain(segs: _Segments, alive: list[bool], partner: dict) -> list[np.ndarray]:
+    """Stage 5's first step: the live segments chained through the pairs, one polyline per path (from a free
+    end; what is left after those are closed loops)."""
     visited = [not a for a in alive]
-    paths: list[list[tuple[int, bool]]] = []  # (segment, reversed?)
 
-    def chain(start_seg: int, start_side: int) -> list[tuple[int, bool]]:
+    def chain(s_i: int, side: int) -> list[tuple[int, bool]]:  # (segment, reversed?) from this end on
         path = []
-        s_i, side = start_seg, start_side
         while True:
             visited[s_i] = True
             path.append((s_i, side == 1))
@@ -675,59 +750,64 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
                 return path
             s_i, side = nxt
 
-    for s_i in range(len(segments)):
+    paths: list[list[tuple[int, bool]]] = []
+    for s_i in range(len(segs.pix)):
         if visited[s_i]:
             continue
         for side in (0, 1):
             if (s_i, side) not in partner:
                 paths.append(chain(s_i, side))
                 break
-    for s_i in range(len(segments)):  # what is left are closed loops
+    for s_i in range(len(segs.pix)):
         if not visited[s_i]:
             paths.append(chain(s_i, 0))
-
     polylines = []
     for path in paths:
-        pts = np.concatenate([seg_pts[s][::-1] if rev else seg_pts[s] for s, rev in path], axis=0)
+        pts = np.concatenate([segs.pts[s][::-1] if rev else segs.pts[s] for s, rev in path], axis=0)
         if len(pts) >= 2:
             polylines.append(pts)
+    return polylines
 
-    # The radius is read off `dt_r`: a half-resolution skeleton of a band an odd number of px wide lies 1.5 px
-    # off its middle, where the distance transform reads 1.5 px short; its largest value within 2 px is the
-    # radius (along a cable it is flat, so this adds nothing at the middle).
-    dt_r = cv2.dilate(dt, np.ones((5, 5), np.uint8)) if half else dt
-    polylines = _bridge_gaps(polylines, dt, dt_r, p, deadline)
-    walked = [0.0] * len(polylines)  # px each path gained by walking on past the mask (below)
-    if use_rgb and (p.evidence_gap_px > 0 or p.walk_max_px > 0):
-        # Gaps the photo shows a cable across are bridged; then every end walks on along what the photo still
-        # shows, and the ends that walked up to another piece are bridged to it.
-        known = None
-        if p.evidence_gap_px > 0:
-            polylines, known, _ = _bridge_by_evidence(polylines, rgb, dt_r, p, deadline)
-        if p.walk_max_px > 0 and polylines:
-            before = known or _path_ends(polylines, dt_r)
-            polylines, known, walked = _walk_ends(polylines, rgb, m, p, deadline, before)
-            moved = np.abs(known[0] - before[0]).sum(axis=1) > 0
-            if p.evidence_gap_px > 0 and moved.any():
-                polylines, _, walked = _bridge_by_evidence(polylines, rgb, dt_r, p, deadline, known,
-                                                           fresh=known[0][moved], walked=walked)
 
-    # Each path: its ends trimmed and re-grown to the mask's edge.
-    paths_r: list[tuple[np.ndarray, float]] = []
+def _follow_the_photo(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, dt_r: np.ndarray,
+                      p: DloParams, deadline: float) -> tuple[list[np.ndarray], list[float]]:
+    """Gaps the photo shows a cable across are bridged; then every end walks on along what the photo still
+    shows, and the ends that walked up to another piece are bridged to it. Returns the paths and the px each
+    gained by walking past the mask."""
+    walked = [0.0] * len(polylines)
+    known = None
+    if p.evidence_gap_px > 0:
+        polylines, known, _ = _bridge_by_evidence(polylines, rgb, dt_r, p, deadline)
+        walked = [0.0] * len(polylines)
+    if p.walk_max_px > 0 and polylines:
+        before = known or _path_ends(polylines, dt_r)
+        polylines, known, walked = _walk_ends(polylines, rgb, m, p, deadline, before)
+        moved = np.abs(known[0] - before[0]).sum(axis=1) > 0
+        if p.evidence_gap_px > 0 and moved.any():
+            polylines, _, walked = _bridge_by_evidence(polylines, rgb, dt_r, p, deadline, known,
+                                                       fresh=known[0][moved], walked=walked)
+    return polylines, walked
+
+
+def _trim_and_regrow(polylines: list[np.ndarray], walked: list[float], m: np.ndarray, dt_r: np.ndarray,
+                     p: DloParams, deadline: float) -> tuple[list[tuple[np.ndarray, float]], list[float]]:
+    """The end of stage 5: each path's radius, its ends trimmed and re-grown to the mask's edge. Returns
+    (points, radius) per path long enough to keep, and the px each of those walked past the mask."""
     arcs = [np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]) for pts in polylines]
     # far too short even after re-growing its ends: not worth a spline
     keep = [s_arc[-1] >= 0.5 * p.min_length_px for s_arc in arcs]
     cands = [(pts, s_arc) for pts, s_arc, k in zip(polylines, arcs, keep) if k]
     cand_walked = [wk for wk, k in zip(walked, keep) if k]  # a walk does not make a stub long enough
-    radii = []
-    if cands:
-        # The radius: `dt_r` along each path every 1 px (at the raw points, half-resolution skeleton pixels map
-        # onto pixel corners, and rounding them would favour one side); the centring below, whose reach the
-        # radius sets, then finds both edges.
-        q, sizes = resample_polylines([pts for pts, _ in cands], 1.0)
-        # Where it lies on the mask: a path more than half of which was bridged or walked on along the photo
-        # would have a radius of 0 (and the contrast check would then take its sides for the cable itself).
-        radii = _median_along(dt_r, np.split(q, np.cumsum(sizes)[:-1]), positive=True).tolist()
+    if not cands:
+        return [], cand_walked
+    # The radius: `dt_r` along each path every 1 px (at the raw points, half-resolution skeleton pixels map onto
+    # pixel corners, and rounding them would favour one side); the centring, whose reach the radius sets, then
+    # finds both edges. Where it lies on the mask: a path more than half of which was bridged or walked on
+    # along the photo would have a radius of 0 (and the contrast check would then take its sides for the
+    # cable itself).
+    q, sizes = resample_polylines([pts for pts, _ in cands], 1.0)
+    radii = _median_along(dt_r, np.split(q, np.cumsum(sizes)[:-1]), positive=True).tolist()
+    paths_r: list[tuple[np.ndarray, float]] = []
     for (pts, s_arc), r in zip(cands, radii):
         if time.perf_counter() > deadline:
             raise _Timeout
@@ -741,30 +821,34 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
             ends = np.stack([np.interp(cut, s_arc, pts[:, 0]), np.interp(cut, s_arc, pts[:, 1])], axis=1)
             pts = np.concatenate([ends[:1], pts[(s_arc > trim) & (s_arc < length - trim)], ends[1:]])
         paths_r.append((pts, r))
-    if paths_r:
-        radii = np.array([r for _, r in paths_r])
-        dirs = _end_directions([pts for pts, _ in paths_r for _ in (0, 1)], [True, False] * len(paths_r), skip=0.0,
-                               window=np.repeat(np.maximum(8.0, 4 * radii), 2))
-        ends = np.array([e for pts, _ in paths_r for e in (pts[0], pts[-1])])
-        tips = _extend_to_mask_edges(ends, np.asarray(dirs), m, np.repeat(4 * radii + 3, 2))
-        grown = np.linalg.norm(tips - ends, axis=1) > 0.25
-        for i, (pts, r) in enumerate(paths_r):
-            head = [tips[2 * i][None]] if grown[2 * i] else []
-            tail = [tips[2 * i + 1][None]] if grown[2 * i + 1] else []
-            if head or tail:
-                paths_r[i] = (np.concatenate(head + [pts] + tail), r)
-    if p.subpixel:
-        paths_r = _centre_paths(paths_r, m.astype(np.float32))
-    # A spline each; what is too short or runs along the frame is dropped.
+    radii = np.array([r for _, r in paths_r])
+    dirs = _end_directions([pts for pts, _ in paths_r for _ in (0, 1)], [True, False] * len(paths_r), skip=0.0,
+                           window=np.repeat(np.maximum(8.0, 4 * radii), 2))
+    ends = np.array([e for pts, _ in paths_r for e in (pts[0], pts[-1])])
+    tips = _extend_to_mask_edges(ends, np.asarray(dirs), m, np.repeat(4 * radii + 3, 2))
+    grown = np.linalg.norm(tips - ends, axis=1) > 0.25
+    for i, (pts, r) in enumerate(paths_r):
+        head = [tips[2 * i][None]] if grown[2 * i] else []
+        tail = [tips[2 * i + 1][None]] if grown[2 * i + 1] else []
+        if head or tail:
+            paths_r[i] = (np.concatenate(head + [pts] + tail), r)
+    return paths_r, cand_walked
+
+
+def _cable_instances(paths_r: list[tuple[np.ndarray, float]], walked: list[float], rgb: np.ndarray | None,
+                     p: DloParams, shape: tuple[int, int]) -> list[CableInstance]:
+    """Stage 6's fit and filter: a spline each; what is too short, runs along the frame or (with an image)
+    differs from the surface on at most one side is dropped. Longest first."""
+    h, w = shape
     instances = []
     fits = fit_splines([pts for pts, _ in paths_r], p.spacing_px, p.knot_spacing_px)
-    for (pts, r), (out, tck, length), wk in zip(paths_r, fits, cand_walked):
+    for (pts, r), (out, tck, length), wk in zip(paths_r, fits, walked):
         if length - wk < p.min_length_px or len(out) < 2:
             continue
         if _border_share(out, w, h, p.border_margin_px) > p.max_border_share:
             continue  # runs along the frame: an edge or vignetting, not a cable
         instances.append(CableInstance(points=out, radius_px=r, tck=tck, length_px=length))
-    if use_rgb and instances and (p.min_contrast_support > 0 or p.seam_max_alike > 0):
+    if rgb is not None and instances and (p.min_contrast_support > 0 or p.seam_max_alike > 0):
         # Differs from the surface on at most one side: an edge, a seam or a shadow, not a cable. Either check
         # can be off on its own (its parameter 0).
         support, alike = contrast_support(instances, rgb, p.min_contrast)
@@ -772,10 +856,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
                      and not (same < p.seam_max_alike and inst.length_px >= p.seam_min_length_px
                               and _straightness_px(inst.points) < p.seam_max_rms_px)]
     instances.sort(key=lambda c: -c.length_px)
-    if not instances:
-        return DloResult.failure("no cable in the image (no centreline longer than "
-                                 f"{p.min_length_px:.0f} px)", mask=m255)
-    return DloResult(ok=True, instances=instances, mask=m255, crossings=crossings)
+    return instances
 
 
 def _straightness_px(points: np.ndarray) -> float:
