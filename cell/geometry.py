@@ -51,11 +51,6 @@ def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     return pts @ T[:3, :3].T + T[:3, 3]
 
 
-def rot_z(angle: float) -> np.ndarray:
-    """3×3 rotation about z by ``angle`` radians."""
-    return Rotation.from_rotvec([0.0, 0.0, angle]).as_matrix()
-
-
 def pose_error(a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
     """(position error in metres, rotation error in radians) between two UR pose vectors."""
     Ta, Tb = pose_to_T(a), pose_to_T(b)

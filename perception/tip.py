@@ -243,11 +243,13 @@ def side_camera_correction(tip: TipEstimate, grasp_px: np.ndarray, grasped_lengt
 
 
 def rot_z(a: float) -> np.ndarray:
+    """3×3 rotation about z by `a` radians."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def rot_y(b: float) -> np.ndarray:
+    """3×3 rotation about y by `b` radians."""
     c, s = np.cos(b), np.sin(b)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 

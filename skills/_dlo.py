@@ -16,6 +16,7 @@ import py_trees
 
 from cell.geometry import inv, T_to_pose
 from perception.dlo import DloParams, perceive_dlo
+from perception.tip import rot_y, rot_z, select_tip
 from perception.types import CableInstance, DloResult, Shape3D
 
 #: Gripper pointing straight down with its x axis along base +x (the cell config's convention).
@@ -35,16 +36,6 @@ def blackboard(skill: py_trees.behaviour.Behaviour, read: tuple[str, ...] = (), 
 def bb_get(bb, key: str) -> Any:
     """The value under ``key`` or None when nothing has written it yet."""
     return bb.get(key) if bb.exists(key) else None
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def rot_y(b: float) -> np.ndarray:
-    c, s = np.cos(b), np.sin(b)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def down_pose(position: np.ndarray, heading: float) -> np.ndarray:
@@ -226,8 +217,6 @@ def image_tip(instances: list[CableInstance], toward: tuple[float, float], windo
     the centreline points — a long window averages out pixel noise, and the wire's last segment is straight.
     The point is the centreline's end projected onto that axis.
     """
-    from perception.tip import select_tip
-
     if near_px is None:
         tip = select_tip(instances, toward=toward, instance_index=index)
         if not tip.ok:
