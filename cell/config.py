@@ -16,7 +16,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
 
-from cell.errors import ConfigError
+from cell.errors import ConfigError, validation_lines
 from cell.geometry import pose_to_T
 from cell.safety import Limits
 
@@ -124,8 +124,7 @@ def load_cell_config(ref: str | Path, relative_to: Path | None = None) -> CellCo
     try:
         cfg = CellConfig.model_validate(data)
     except ValidationError as e:
-        lines = [f"{path}: {'.'.join(str(x) for x in err['loc'])}: {err['msg']}" for err in e.errors()]
-        raise ConfigError("\n".join(lines)) from None
+        raise ConfigError("\n".join(validation_lines(e, str(path), model=CellConfig))) from None
     cfg._path = path
     cfg._hash = hashlib.sha256(raw).hexdigest()
     return cfg

@@ -5,6 +5,8 @@ Each error's ``str()`` is one line that names the file, key or device and says w
 
 from __future__ import annotations
 
+from typing import Any
+
 
 class CellError(Exception):
     """Base of every error harnesscell raises on purpose."""
@@ -48,3 +50,20 @@ class EmergencyStop(CellError):
 
 class LifecycleError(CellError):
     """An illegal cell state transition (e.g. start while estopped)."""
+
+
+def validation_lines(error: Any, where: str, key: str = "", model: Any = None, kind: str = "") -> list[str]:
+    """One ``where: key.path: what`` line per problem of a pydantic ``ValidationError``.
+
+    ``key`` is the path of the validated data in its file (its problems' paths follow it); pydantic's "Value
+    error, " prefix goes, and an unknown top-level key is answered with the keys ``model`` allows (``kind``
+    names what the data is, e.g. "a 'robotiq' device")."""
+    lines = []
+    for err in error.errors():
+        loc = [str(x) for x in err["loc"]]
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden" and model is not None and len(loc) == 1:
+            msg = f"unknown key{' for ' + kind if kind else ''}; allowed: {', '.join(model.model_fields)}"
+        path = ".".join([key, *loc] if key else loc)
+        lines.append(f"{where}: {path}: {msg}" if path else f"{where}: {msg}")
+    return lines

@@ -40,7 +40,7 @@ import py_trees
 from py_trees.common import ParallelPolicy, Status
 from pydantic import BaseModel, ValidationError
 
-from cell.errors import RecipeError
+from cell.errors import RecipeError, validation_lines
 from skills import registry
 from skills.base import Skill
 
@@ -300,8 +300,7 @@ def skill(skill_name: str, params: BaseModel | dict | None = None, /, *, name: s
         try:
             instance = cls.Params.model_validate(values)
         except ValidationError as e:
-            raise RecipeError([f"skill {skill_name!r}: with.{'.'.join(map(str, err['loc']))}: {err['msg']}"
-                               for err in e.errors()]) from None
+            raise RecipeError(validation_lines(e, f"skill {skill_name!r}", "with")) from None
     return cls(params=instance, name=name or skill_name)
 
 

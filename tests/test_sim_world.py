@@ -129,6 +129,13 @@ def test_bad_sim_settings_are_one_line_errors_naming_the_key():
         open_sim_cell(cfg, overrides={"sim": {"randomize": {"cable_length": [0.6, 0.3]}}})
     with pytest.raises(ConfigError, match="frames: the sim cell needs frame"):
         open_sim_cell(cfg, overrides={"cameras": {"top": {"frame": "nowhere"}}})
+    # an unknown key is answered with the keys that are allowed there, a validator's message without pydantic's
+    # "Value error, " in front
+    with pytest.raises(ConfigError, match=r"sim\.tabel_rgb: unknown key; allowed: timestep, .*table_rgb"):
+        open_sim_cell(cfg, overrides={"sim": {"tabel_rgb": [1, 1, 1]}})
+    with pytest.raises(ConfigError, match=r"cameras\.top: a sim camera needs exactly one of") as e:
+        open_sim_cell(cfg, overrides={"cameras": {"top": {"T_tcp_cam": [0, 0, 0.1, 0, 0, 0]}}})
+    assert "Value error" not in str(e.value)
 
 
 def test_an_unstable_world_is_a_device_error_not_a_silent_reset():

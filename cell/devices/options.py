@@ -14,7 +14,7 @@ from typing import Any, TypeVar
 from pydantic import BaseModel, ValidationError
 
 from cell.config import CellConfig, DeviceSpec
-from cell.errors import ConfigError
+from cell.errors import ConfigError, validation_lines
 
 M = TypeVar("M", bound=BaseModel)
 _PLACEHOLDER = re.compile(r"^<.*>$")
@@ -49,11 +49,4 @@ def parse_options(model: type[M], spec: DeviceSpec, config: CellConfig, key: str
     try:
         return model.model_validate(data)
     except ValidationError as e:
-        lines = []
-        for err in e.errors():
-            loc = ".".join(str(x) for x in err["loc"])
-            msg = err["msg"].removeprefix("Value error, ")
-            if err["type"] == "extra_forbidden":
-                msg = f"unknown key for a {spec.type!r} device; allowed: {', '.join(model.model_fields)}"
-            lines.append(f"{where(config)}: {key}.{loc}: {msg}")
-        raise ConfigError("\n".join(lines)) from None
+        raise ConfigError("\n".join(validation_lines(e, where(config), key, model, f"a {spec.type!r} device"))) from None

@@ -613,12 +613,12 @@ def open_sim_cell(config: CellConfig, seed: int = 0, overrides: dict[str, Any] |
     if overrides:
         config = with_overrides(config, overrides)
     where = str(config.path or f"cell {config.name!r}")
-    settings: SimSettings = parse(SimSettings, config.sim, f"{where}: sim")
-    robot_opts: SimRobotOptions = parse(SimRobotOptions, config.robot.model_dump(), f"{where}: robot")
-    gripper_opts: SimGripperOptions = parse(SimGripperOptions, config.gripper.model_dump(), f"{where}: gripper")
+    settings: SimSettings = parse(SimSettings, config.sim, where, "sim")
+    robot_opts: SimRobotOptions = parse(SimRobotOptions, config.robot.model_dump(), where, "robot")
+    gripper_opts: SimGripperOptions = parse(SimGripperOptions, config.gripper.model_dump(), where, "gripper")
     cam_opts: dict[str, SimCameraOptions] = {}
     for name, spec in config.cameras.items():
-        opt = parse(SimCameraOptions, spec.model_dump(), f"{where}: cameras.{name}")
+        opt = parse(SimCameraOptions, spec.model_dump(), where, f"cameras.{name}")
         if resolution is not None:
             opt = opt.model_copy(update={"width": int(resolution[0]), "height": int(resolution[1])})
         cam_opts[name] = opt

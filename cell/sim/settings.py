@@ -11,7 +11,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from cell.errors import ConfigError
+from cell.errors import ConfigError, validation_lines
 
 Range = tuple[float, float]
 RGB = tuple[float, float, float]
@@ -132,13 +132,10 @@ class SimCameraOptions(_Strict):
         return self
 
 
-def parse(model: type[BaseModel], data: dict[str, Any], where: str) -> Any:
-    """Validate ``data`` into ``model``; every problem as a one-line ``where.key: message`` in a ConfigError."""
+def parse(model: type[BaseModel], data: dict[str, Any], where: str, key: str) -> Any:
+    """Validate ``data``, the config's ``key``, into ``model``; every problem as a one-line
+    ``where: key.path: message`` in a ConfigError."""
     try:
         return model.model_validate(data)
     except ValidationError as e:
-        lines = []
-        for err in e.errors():
-            loc = ".".join(str(x) for x in err["loc"])
-            lines.append(f"{where}{'.' + loc if loc else ''}: {err['msg']}")
-        raise ConfigError("\n".join(lines)) from None
+        raise ConfigError("\n".join(validation_lines(e, where, key, model))) from None
