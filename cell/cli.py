@@ -58,7 +58,7 @@ def _subgroup(name: str, help_text: str) -> click.Group:
     return group
 
 
-_perceive_group = _subgroup("perceive", "Run perception on images (cables, connectors).")
+_perceive_group = _subgroup("perceive", "Run perception on images: cables (DLOs).")
 _train_group = _subgroup("train", "Train the models perception uses.")
 
 
