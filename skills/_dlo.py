@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import py_trees
 
+from cell.errors import ConfigError
 from cell.geometry import inv, T_to_pose
 from perception.dlo import DloParams, perceive_dlo
 from perception.tip import rot_y, rot_z, select_tip
@@ -36,6 +37,15 @@ def blackboard(skill: py_trees.behaviour.Behaviour, read: tuple[str, ...] = (), 
 def bb_get(bb, key: str) -> Any:
     """The value under ``key`` or None when nothing has written it yet."""
     return bb.get(key) if bb.exists(key) else None
+
+
+def hole_frame(skill, hole: str) -> np.ndarray:
+    """T_base_hole of ``hole`` (``terminal_1`` or ``hole_terminal_1``): the cell config's frame hole_<name>, z
+    into the hole; ``skill`` fails with ``unknown_hole`` where the cell has none."""
+    try:
+        return skill.cell.frame(hole if hole.startswith("hole_") else f"hole_{hole}")
+    except ConfigError as e:
+        skill.fail("unknown_hole", str(e))
 
 
 def down_pose(position: np.ndarray, heading: float) -> np.ndarray:

@@ -14,10 +14,9 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from cell.errors import ConfigError
 from cell.geometry import T_to_pose
 from skills import keys
-from skills._dlo import TipInGripper, bb_get, blackboard, insertion_gripper_T
+from skills._dlo import TipInGripper, bb_get, blackboard, hole_frame, insertion_gripper_T
 from skills.base import Skill
 from skills.registry import register
 
@@ -61,11 +60,7 @@ class Insert(Skill):
     def run(self):
         p = self.params
         tip = self._tip()
-        frame = p.hole if p.hole.startswith("hole_") else f"hole_{p.hole}"
-        try:
-            T_hole = self.cell.frame(frame)
-        except ConfigError as e:
-            self.fail("unknown_hole", str(e))
+        T_hole = hole_frame(self, p.hole)
         corr = bb_get(self.bb, keys.TIP_CORRECTION)
         rotate = bool(corr["orientation"]) if corr is not None else False
         T_start = insertion_gripper_T(T_hole, tip, -p.standoff, rotate)

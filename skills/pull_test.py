@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from cell.errors import ConfigError
 from cell.geometry import T_to_pose, pose_to_T
+from skills._dlo import hole_frame
 from skills.base import Skill
 from skills.registry import register
 
@@ -42,11 +42,7 @@ class PullTest(Skill):
 
     def run(self):
         p = self.params
-        frame = p.hole if p.hole.startswith("hole_") else f"hole_{p.hole}"
-        try:
-            axis = self.cell.frame(frame)[:3, 2]
-        except ConfigError as e:
-            self.fail("unknown_hole", str(e))
+        axis = hole_frame(self, p.hole)[:3, 2]
         robot, gripper = self.cell.robot, self.cell.gripper
         gripper.move(0.0, 0.05, p.grip_force)
         yield

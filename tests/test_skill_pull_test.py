@@ -1,5 +1,6 @@
 """pull_test on the simulated cell: a secured wire resists the pull past the threshold and the force trace is
-kept (CSV + PNG); an inserted wire that was never secured slides out: pull_test_failed."""
+kept (CSV + PNG); an inserted wire that was never secured slides out: pull_test_failed; a hole the cell lacks
+is unknown_hole."""
 
 import cv2
 import numpy as np
@@ -46,3 +47,10 @@ def test_an_unsecured_wire_slides_out(cell):
     assert rec.measurements["pulled_m"] > 0.009  # the whole pull distance, nothing resisted
     data = np.loadtxt(_artifacts(rec)["force_trace"], delimiter=",", skiprows=1)
     assert np.all(data[:, 4] < 2.0)
+
+
+def test_a_hole_the_cell_lacks_is_unknown_hole_and_nothing_moves(cell):
+    before = np.array(cell.robot.tcp_pose())
+    status, rec = run_skill(cell, "pull_test", {"hole": "terminal_9"})
+    assert status == Status.FAILURE and rec.cause == "unknown_hole" and "hole_terminal_9" in rec.message
+    assert np.allclose(cell.robot.tcp_pose(), before)
