@@ -143,6 +143,28 @@ def test_gripper_opens_to_width_without_object(cell):
         g.move(-0.01)
 
 
+def test_a_finger_pushed_past_its_target_is_not_an_object(cell):
+    """Something pressing a finger outward (a bent, secured wire as the fingers open past it) leaves them a
+    little past the width asked for: the move is done and nothing is held — no squeeze against the push, which
+    flung the fingers about and left `release` waiting (with MuJoCo 4.2)."""
+    g, w = cell.gripper, cell.truth.world
+    g.move(0.005, speed=0.1, force=10.0)
+    run_until(cell, g.motion_done)
+    g.move(0.02, speed=0.1, force=10.0)  # opening
+    run_until(cell, g.motion_done)
+    m, d = w.model, w.data
+    finger = m.body("gripper_finger_l").id
+    hand_y = d.xmat[m.body("gripper_hand").id].reshape(3, 3)[:, 1]  # the left finger opens along the hand's +y
+    d.xfrc_applied[finger, :3] = 0.6 * hand_y  # 0.6 N outward: about 0.6 mm past the target at the actuator's kp
+    widths = []
+    for _ in range(50):
+        cell.clock.advance(1 / 50)
+        widths.append(g.width())
+    assert min(widths) > 0.0195 and 0.0202 < widths[-1] < 0.0225  # pushed past, never flung shut
+    assert g.motion_done() and not g.object_detected()
+    d.xfrc_applied[finger] = 0.0
+
+
 def test_protective_stop_on_excess_force_blocks_motion(cell):
     r = cell.robot
     r.opts = r.opts.model_copy(update={"protective_stop_force": 0.5})

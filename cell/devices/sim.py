@@ -427,7 +427,8 @@ class SimGripper(_PartOfTheWorld, Gripper):
     """Hand-E-like parallel gripper: 50 mm stroke, position control with a force limit."""
 
     name = "gripper"
-    #: A move ended this far short of its target (m, per finger) means the fingers stopped on an object.
+    #: A move ended this far short of its target (m, per finger, on the side it came from) means the fingers
+    #: stopped on an object. A finger pushed past its target (a bent wire pressing on it) is not blocked.
     BLOCKED = 0.0002
     #: A finger moving faster than this (m/s) is not held by an object.
     FREE_SPEED = 0.02
@@ -439,6 +440,7 @@ class SimGripper(_PartOfTheWorld, Gripper):
         start = opts.max_width if opts.start_width is None else opts.start_width
         self._target = start / 2
         self._ref = start / 2
+        self._dir = 0.0  # the last move's direction: +1 opening, -1 closing, 0 none yet
         self._rate = 0.05
         self._force = 20.0
         self._blocked = False
@@ -460,6 +462,8 @@ class SimGripper(_PartOfTheWorld, Gripper):
     def _move(self, width: float, speed: float, force: float) -> None:
         self._require_connected("gripper")
         self._target = float(np.clip(width, 0.0, self.max_width)) / 2
+        if self._ramping():  # (a move to where the fingers already are keeps the last direction: a re-squeeze)
+            self._dir = float(np.sign(self._target - self._ref))
         self._rate = max(speed, 1e-4) / 2
         self._force = max(force, 0.01)
         self._set_force(self._force)
@@ -469,6 +473,11 @@ class SimGripper(_PartOfTheWorld, Gripper):
 
     def _ramping(self) -> bool:
         return abs(self._ref - self._target) > 1e-9
+
+    def _short(self) -> float:
+        """How far (m, per finger) the fingers stand short of the target on the side the last move came from;
+        0 at or past it."""
+        return max(0.0, (self._target - self._q()) * self._dir)
 
     def _plan(self, w: World, n: int):
         """Once per tick: a ramp of finger targets at the commanded speed, or — once stopped short of the
@@ -491,9 +500,10 @@ class SimGripper(_PartOfTheWorld, Gripper):
         q = self._q()
         qd = float(w.data.qvel[w.finger_dof])
         err = q - self._target
-        if not self._blocked and abs(err) > self.BLOCKED and abs(qd) < 1e-3:
+        short = self._short()
+        if not self._blocked and short > self.BLOCKED and abs(qd) < 1e-3:
             self._blocked = True  # stalled short of the target: an object is between the fingers
-        elif self._blocked and (abs(err) < self.BLOCKED / 2 or abs(qd) > self.FREE_SPEED):
+        elif self._blocked and (short < self.BLOCKED / 2 or abs(qd) > self.FREE_SPEED):
             # the object is gone (slipped out), or the stall was momentary (a finger opening past a wire that
             # brushed it): a finger moving this fast squeezes nothing, and squeezing on would fling it about
             self._blocked = False
@@ -506,7 +516,7 @@ class SimGripper(_PartOfTheWorld, Gripper):
     def motion_done(self) -> bool:
         if self._ramping() or abs(float(self._w.data.qvel[self._w.finger_dof])) > 2e-3:
             return False
-        return self._blocked or abs(self._q() - self._target) <= self.BLOCKED
+        return self._blocked or self._short() <= self.BLOCKED
 
     def object_detected(self) -> bool:
         return self.motion_done() and self._blocked
