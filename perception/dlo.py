@@ -393,6 +393,74 @@ def centre_on_mask(points: np.ndarray, tangents: np.ndarray, m: np.ndarray, radi
     return out
 
 
+def centre_on_image(instance: CableInstance, rgb: np.ndarray, reach_px: float = 1.5, window_px: float = 6.0,
+                    margin_px: float = 1.0, params: DloParams | None = None) -> CableInstance:
+    """The instance re-centred on the photo itself, to a fraction of a pixel: for 3D, where it counts.
+
+    A segmenter's mask is a noisy copy of the cable's outline (its edge pixels are where blur, noise and JPEG
+    put them), so a centreline centred on the mask wanders by 0.3–0.5 px, and between two views 0.5 px is
+    2–3 mm of depth at 0.3 m. The photo's profile across a cable is mirror-symmetric about the cable's axis
+    (cable between two stretches of surface): at points every 2 px along the spline, the colour is sampled
+    along the normal (bilinear, every ¼ px, lightly blurred) and each point is moved to the shift (within
+    `reach_px`, plus a fraction of a sample) at which the profile out to one radius + `margin_px` on either
+    side best matches its mirror image — the summed squared difference, averaged over the neighbours within `window_px` along the cable,
+    its minimum found to a fraction of a sample; then the spline is refitted as the instance stage fits it.
+    On the bench's renders (procedural backgrounds, blur, noise, JPEG) and the MuJoCo cell's frames this
+    brings the classical pipeline's centreline from 0.41 / 0.44 px RMS to 0.27 / 0.28 px of the true
+    projected wire (docs/perception.md, "3D shape"). A lopsided surround — a shadow along one side, a cable
+    lying alongside — pulls the centre toward it by at most `reach_px`.
+    """
+    from perception.curves import fit_spline
+
+    p = params or DloParams()
+    n = max(int(round(instance.length_px / 2.0)) + 1, 2)
+    pts = instance.sample(n)
+    if len(pts) < 3:
+        return instance
+    t = np.gradient(pts, axis=0)
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
+    nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    step = 0.25
+    ks = int(round(reach_px / step))
+    kh = int(round((max(instance.radius_px, 1.0) + margin_px) / step))
+    offs = step * np.arange(-(ks + kh), ks + kh + 1)
+    c = ks + kh
+    map_x = pts[:, :1] + offs[None] * nrm[:, :1]
+    map_y = pts[:, 1:] + offs[None] * nrm[:, 1:]
+    # Only the photo around the cable is blurred (the window the profiles reach, and the blur's own reach).
+    h, w = rgb.shape[:2]
+    x0, y0 = (max(int(np.floor(v.min())) - 3, 0) for v in (map_x, map_y))
+    x1, y1 = min(int(np.ceil(map_x.max())) + 4, w), min(int(np.ceil(map_y.max())) + 4, h)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return instance  # off the photo
+    img = cv2.GaussianBlur(np.ascontiguousarray(rgb[y0:y1, x0:x1], dtype=np.float32), (0, 0), 0.7)
+    prof = cv2.remap(img, (map_x - x0).astype(np.float32), (map_y - y0).astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)  # N×M×3
+    shifts = np.arange(-ks, ks + 1)
+    cost = np.empty((len(pts), len(shifts)))
+    for i, s in enumerate(shifts):
+        a = prof[:, c + s - kh:c + s + kh + 1]
+        cost[:, i] = ((a - a[:, ::-1]) ** 2).sum(axis=(1, 2))
+    k = max(int(round(window_px / 2.0)), 1)
+    if k > 1:  # the mean over the neighbours along the cable (ends: over those there are)
+        box = np.ones(k)
+        cost = np.apply_along_axis(np.convolve, 0, cost, box, "same") / np.convolve(np.ones(len(pts)), box,
+                                                                                     "same")[:, None]
+    rows = np.arange(len(pts))
+    best = np.argmin(cost, axis=1)
+    j = np.clip(best, 1, len(shifts) - 2)
+    lo, mid, hi = cost[rows, j - 1], cost[rows, j], cost[rows, j + 1]
+    den = lo - 2 * mid + hi
+    sub = np.where(den > 1e-9, 0.5 * (lo - hi) / np.maximum(den, 1e-9), 0.0)
+    shift = (shifts[j] + np.clip(sub, -1.0, 1.0)) * step
+    shift[cost[rows, best] >= cost[:, ks] * (1 - 1e-6)] = 0.0  # no better match than where it is (an even surface)
+    moved = pts + shift[:, None] * nrm
+    out, tck, length = fit_spline(moved, p.spacing_px, p.knot_spacing_px)
+    if tck is None or len(out) < 2:
+        return instance
+    return CableInstance(points=out, radius_px=instance.radius_px, tck=tck, length_px=length)
+
+
 def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: DloParams | None = None) -> DloResult:
     """Cable instances of a binary mask (H×W bool, or uint8 0/255); `rgb` (H×W×3 uint8) helps at crossings.
 

@@ -750,3 +750,66 @@ def test_glossy_cables_on_a_white_table_are_kept():
     for method in ("classical", "learned"):
         res = perceive_dlo(img, method=method)
         assert res.ok and len(res.instances) == 2, (method, res.reason)
+
+
+def _photo_of(curve: np.ndarray, width: float, seed: int = 0, shadow: bool = False) -> np.ndarray:
+    """An RGB photo of a thin cable along `curve`: anti-aliased, on a mottled surface, blurred, noisy."""
+    rng = np.random.default_rng(seed)
+    h, w = 480, 640
+    surface = cv2.GaussianBlur(rng.normal(0, 1, (h, w, 3)).astype(np.float32), (0, 0), 6)
+    img = np.float32([150, 140, 120]) + 60 * surface / surface.std()
+    d = np.gradient(curve, axis=0)
+    n = np.stack([-d[:, 1], d[:, 0]], 1) / np.linalg.norm(d, axis=1, keepdims=True)
+
+    def band(a, b):
+        alpha = np.zeros((h, w), np.float32)
+        outline = np.concatenate([curve + n * a, (curve + n * b)[::-1]])
+        cv2.fillPoly(alpha, [np.round(outline * 16).astype(np.int32).reshape(-1, 1, 2)], 1.0, cv2.LINE_AA, 4)
+        return alpha[..., None]
+
+    if shadow:  # a soft shadow along one side (light from the other)
+        img *= 1 - 0.5 * band(width / 2, width / 2 + 4)
+    a = band(-width / 2, width / 2)
+    img = img * (1 - a) + np.float32([40, 60, 200]) * a
+    img = cv2.GaussianBlur(img, (0, 0), 0.8) + rng.normal(0, 4, (h, w, 3))
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def test_centre_on_image_puts_a_wandering_centreline_on_the_cables_axis():
+    """A centreline off the cable by a smooth ±0.6 px (as a segmenter's mask leaves it) is moved onto the
+    cable's axis in the photo; what 3D shape from several views needs (0.5 px is 2–3 mm of depth)."""
+    from perception.curves import fit_spline
+    from perception.dlo import centre_on_image
+    from perception.types import CableInstance
+
+    truth = _curve("s", n=4000)
+    photo = _photo_of(truth, width=4.5)
+    coarse = truth[::20]
+    t = np.gradient(coarse, axis=0)
+    nrm = np.stack([-t[:, 1], t[:, 0]], 1) / np.linalg.norm(t, axis=1, keepdims=True)
+    wander = 0.6 * np.sin(np.linspace(0, 5 * np.pi, len(coarse)))
+    pts, tck, length = fit_spline(coarse + wander[:, None] * nrm, 4.0, 12.0)
+    inst = CableInstance(points=pts, radius_px=2.25, tck=tck, length_px=length)
+    before = float(np.sqrt(np.mean(_dist_to_curve(inst.points, truth) ** 2)))
+    out = centre_on_image(inst, photo)
+    after = float(np.sqrt(np.mean(_dist_to_curve(out.points, truth) ** 2)))
+    assert before > 0.4
+    assert after < 0.25 and after < 0.5 * before and out.tck is not None  # measured: 0.43 → 0.19 px and abs(out.length_px - inst.length_px) < 3.0
+    assert np.linalg.norm(out.points[0] - inst.points[0]) < 2.0  # the ends stay where they were along it
+
+
+def test_centre_on_image_moves_a_point_by_at_most_its_reach():
+    """Where the surround is lopsided (a shadow along one side) or there is no cable at all, the centreline
+    moves by no more than `reach_px`."""
+    from perception.dlo import centre_on_image, extract_instances
+
+    truth = _curve("arc", n=4000)
+    photo = _photo_of(truth, width=4.5, shadow=True)
+    inst = extract_instances(_draw([truth], width=5)).instances[0]
+    out = centre_on_image(inst, photo, reach_px=1.0)
+    moved = _dist_to_curve(out.points[2:-2], inst.sample(2000))
+    assert moved.max() < 1.0 + 0.25 + 0.1  # the reach, a quarter-pixel sample's sub-step, the refit
+    assert np.sqrt(np.mean(_dist_to_curve(out.points[2:-2], truth) ** 2)) < 0.6  # the shadow's pull, bounded
+    blank = np.full_like(photo, 128)  # nothing to centre on: an even surface
+    flat = centre_on_image(inst, blank)
+    assert _dist_to_curve(flat.points, inst.sample(2000)).max() < 0.2
