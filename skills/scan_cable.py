@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from cell.errors import ConfigError
 from cell.geometry import pose_to_T, T_to_pose
+from perception.dlo import centre_on_image
 from perception.triangulate import View, project_points, triangulate_cable
 from skills import keys
 from skills._dlo import (CableModel, blackboard, instance_colour, orient_to_tip, perceive, pick_by_colour,
@@ -60,6 +61,9 @@ class ScanCable(Skill):
         max_height_m: float = Field(0.05, gt=0, description="the wire lies at most this high above the anchor, m")
         max_fit_m: float = Field(0.005, gt=0, description="the eq. 4 spline may depart this far (RMS) from its "
                                                            "triangulated samples, m")
+        centre_on_image: bool = Field(True, description="re-centre each view's cable on the photo, to a fraction "
+                                                        "of a pixel, before triangulating (perception.dlo."
+                                                        "centre_on_image)")
 
     causes = ("cable_not_found", "shape_not_found")
 
@@ -100,6 +104,8 @@ class ScanCable(Skill):
             if idx is None:
                 continue
             inst = res.instances[idx]
+            if p.centre_on_image:
+                inst = centre_on_image(inst, frame.rgb)
             views.append(View(instance=inst, K=frame.K, T_base_cam=frame.T_base_cam, dist=frame.dist))
             colours.append(instance_colour(inst, frame.rgb))
         self._save_overlay(first_image, views[:1])

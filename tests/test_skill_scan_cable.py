@@ -6,6 +6,7 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
+from perception.curves import point_to_polyline
 from skills import keys
 from dlo_sim import open_cell, run_skill, scan
 
@@ -17,25 +18,42 @@ def cell():
     c.close()
 
 
-def test_scan_finds_the_wire_and_its_tip(cell):
-    rec = scan(cell)
+def _errors(cell):
+    """(RMS distance of the model's points to the true wire's polyline m, tip error m, tangent error ° where
+    grasp takes the wire, 3 cm from the tip) of the model on the blackboard."""
     model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
     truth = cell.truth.centreline()
-    # every model point lies on the true centreline (within 2 mm)
-    d = np.linalg.norm(model.points[:, None, :] - truth[None, :, :], axis=2)
-    seg = np.linalg.norm(np.diff(truth, axis=0), axis=1).max()
-    assert np.median(d.min(axis=1)) < 0.002 + seg / 2
-    assert np.linalg.norm(model.tip - truth[-1]) < 0.004
+    d = point_to_polyline(model.points, truth)[0]
+    s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(truth, axis=0), axis=1))]
+    at = [np.array([np.interp(s[-1] - x, s, truth[:, k]) for k in range(3)]) for x in (0.035, 0.025)]
+    t = (at[1] - at[0]) / np.linalg.norm(at[1] - at[0])
+    ang = float(np.degrees(np.arccos(min(1.0, model.tangent_at(0.03) @ t))))
+    return float(np.sqrt(np.mean(d**2))), float(np.linalg.norm(model.tip - truth[-1])), ang
+
+
+def test_scan_finds_the_wire_and_its_tip(cell):
+    rec = scan(cell)
+    rms, tip, ang = _errors(cell)
+    # measured on this cell: 0.46 mm RMS, tip 2.3 mm, tangent 0.3° (12 other worlds: bench --part scan)
+    assert rms < 0.001 and tip < 0.004 and ang < 2.0
     assert rec.measurements["views_found"] == 3
     assert 0.15 < rec.measurements["length_m"] < 0.45
-    # the tangent where grasp takes the wire (3 cm from the tip) agrees with the truth's within a few degrees
-    s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(truth, axis=0), axis=1))]
-    at = [np.array([np.interp(s[-1] - d, s, truth[:, k]) for k in range(3)]) for d in (0.035, 0.025)]
-    t = (at[1] - at[0]) / np.linalg.norm(at[1] - at[0])
-    cos = model.tangent_at(0.03) @ t
-    assert np.degrees(np.arccos(min(1.0, cos))) < 5.0  # measured 4.0° with the least-squares splines (4.3° with
-    # FITPACK's smoothing splines, 3.7° before the sub-pixel centring); 12 other worlds: bench --part scan
     assert any(kind == "overlay" for kind, _ in rec.artifacts)
+
+
+def test_centring_each_view_on_the_photo_is_what_brings_the_shape_under_a_millimetre():
+    """The same scan with the views' cables centred on the mask only: 1.2 mm RMS and 3.9° on this cell."""
+    scan(cell := open_cell(), centre_on_image=False)
+    try:
+        rms_mask, _, ang_mask = _errors(cell)
+    finally:
+        cell.close()
+    scan(cell := open_cell())
+    try:
+        rms, _, ang = _errors(cell)
+    finally:
+        cell.close()
+    assert rms_mask > 0.001 and rms < 0.6 * rms_mask and ang < 0.5 * ang_mask
 
 
 def test_a_colour_not_in_the_warehouse_is_cable_not_found(cell):
