@@ -47,7 +47,8 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from models.synth import _background, _clutter, _degrade  # noqa: E402  (procedural backgrounds for renders)
-from perception.dlo import DloParams, _near_border, extract_instances, perceive_dlo  # noqa: E402
+from perception.curves import point_to_polyline  # noqa: E402
+from perception.dlo import DloParams, _near_border, centre_on_image, extract_instances, perceive_dlo  # noqa: E402
 from perception.metrics import mask_iou, score_instances  # noqa: E402
 from perception.segment import LearnedSegmenter  # noqa: E402
 from perception.tip import gripper_camera_correction, grasped_instance, select_tip, side_camera_correction  # noqa: E402
@@ -432,17 +433,19 @@ def _perceive(rgb, segmenter, truth_mask=None):
 
 
 def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
-    """Both ways of combining the views on the same renders: the paper's eqs. 2–4 (arc-length/epipolar
-    matching, ray intersection, eq. 4 fit: `refine=False`) and with the n-view reprojection refinement."""
+    """The ways of combining the views on the same renders: the paper's eqs. 2–4 (arc-length/epipolar
+    matching, ray intersection, eq. 4 fit: `refine=False`), with the n-view reprojection refinement, and with
+    each view's cable re-centred on the photo first (`centre_on_image`, as scan_cable does)."""
     rng = np.random.default_rng(seed)
     rows = []
-    methods = (("eqs. 2–4 + matching", False), ("+ n-view refinement", True))
+    methods = (("eqs. 2–4 + matching", False), ("+ n-view refinement", True),
+               ("+ centred on the photo", True))  # perception.dlo.centre_on_image on each view first
     for n_views in (3, 5):
         res = {m: ([], 0, []) for m, _ in methods}
         for _ in track(range(trials), description=f"shape3d/{n_views} views", console=console):
             curve = random_cable_3d(rng)
             height = rng.uniform(0.25, 0.35)
-            views = []
+            views, centred = [], []
             for v in range(n_views):
                 off = rng.uniform(-baseline, baseline, 2) if v else np.zeros(2)
                 T = _look_down(off[0], off[1], height + rng.uniform(-0.02, 0.02), yaw=rng.uniform(-0.2, 0.2),
@@ -452,9 +455,11 @@ def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
                 if not r.ok or not r.instances:
                     continue
                 views.append(View(r.instances[0], K640, T))
+                centred.append(View(centre_on_image(r.instances[0], rgb), K640, T))
             for m, refine in methods:
                 errs, fails, ends = res[m]
-                shape = triangulate_cable(views, refine=refine) if len(views) >= 2 else None
+                vs = centred if m == methods[-1][0] else views
+                shape = triangulate_cable(vs, refine=refine) if len(vs) >= 2 else None
                 if shape is None or not shape.ok:
                     res[m] = (errs, fails + 1, ends)
                     continue
@@ -636,7 +641,9 @@ def bench_speed(segmenter, limit=30):
 
 
 def bench_scan(worlds=12, views=3, first_seed=100):
-    """scan_cable end to end on `worlds` randomised sim cells (seeds first_seed…): 3D model vs the true wire."""
+    """scan_cable end to end on `worlds` randomised sim cells (seeds first_seed…): 3D model vs the true wire,
+    with each view's cable re-centred on the photo (the skill's default) and without (the mask's centring
+    alone), on the same cells."""
     import py_trees
     from py_trees.common import Status
 
@@ -646,40 +653,49 @@ def bench_scan(worlds=12, views=3, first_seed=100):
     from skills.base import _NullSink
     from skills.registry import get
 
-    rows, fails = [], 0
-    for seed in track(range(first_seed, first_seed + worlds), description="scan", console=console):
-        py_trees.blackboard.Blackboard.storage.clear()
-        cell = open_sim_cell(load_cell_config("sim"), seed=seed)
-        try:
-            skill = get("scan_cable")({"views": views})
-            skill.setup(cell=cell, sink=_NullSink())
-            skill.tick_once()
-            while skill.status == Status.RUNNING:
-                cell.clock.advance(1 / 50)
+    labels = ("median distance to the true wire, mm", "RMS distance to the true wire, mm", "tip error, mm",
+              "tangent 3 cm from the tip, °")
+    t = Table(title=f"scan_cable on {worlds} randomised sim cells ({views} views, seeds {first_seed}…): "
+                    "mean / median / max")
+    t.add_column("figure")
+    t.add_column("centred on the photo")
+    t.add_column("centred on the mask only")
+    cols = []
+    for centring in (True, False):
+        rows, fails = [], 0
+        for seed in track(range(first_seed, first_seed + worlds), description="scan", console=console):
+            py_trees.blackboard.Blackboard.storage.clear()
+            cell = open_sim_cell(load_cell_config("sim"), seed=seed)
+            try:
+                skill = get("scan_cable")({"views": views, "centre_on_image": centring})
+                skill.setup(cell=cell, sink=_NullSink())
                 skill.tick_once()
-            if skill.status != Status.SUCCESS:
-                fails += 1
-                continue
-            model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
-            truth = cell.truth.centreline()
-        finally:
-            cell.close()
-        d = np.linalg.norm(model.points[:, None, :] - truth[None, :, :], axis=2).min(axis=1)
-        s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(truth, axis=0), axis=1))]
-        a, b = (np.array([np.interp(s[-1] - x, s, truth[:, k]) for k in range(3)]) for x in (0.035, 0.025))
-        t = (b - a) / np.linalg.norm(b - a)
-        ang = np.degrees(np.arccos(min(1.0, float(model.tangent_at(0.03) @ t))))
-        rows.append((np.median(d) * 1e3, np.linalg.norm(model.tip - truth[-1]) * 1e3, ang))
-    t = Table(title=f"scan_cable on {worlds} randomised sim cells ({views} views, seeds {first_seed}…)")
-    for c in ("figure", "mean", "median", "max"):
-        t.add_column(c)
-    r = np.array(rows).reshape(-1, 3)
-    for k, label in enumerate(("median distance to the true wire, mm", "tip error, mm",
-                               "tangent 3 cm from the tip, °")):
-        if len(r):
-            t.add_row(label, f"{r[:, k].mean():.2f}", f"{np.median(r[:, k]):.2f}", f"{r[:, k].max():.2f}")
+                while skill.status == Status.RUNNING:
+                    cell.clock.advance(1 / 50)
+                    skill.tick_once()
+                if skill.status != Status.SUCCESS:
+                    fails += 1
+                    continue
+                model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
+                truth = cell.truth.centreline()
+            finally:
+                cell.close()
+            # Distance to the true wire's polyline (its points lie several mm apart: the distance to the
+            # nearest of them would measure their spacing).
+            d = point_to_polyline(model.points, truth)[0]
+            s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(truth, axis=0), axis=1))]
+            a, b = (np.array([np.interp(s[-1] - x, s, truth[:, k]) for k in range(3)]) for x in (0.035, 0.025))
+            tan = (b - a) / np.linalg.norm(b - a)
+            ang = np.degrees(np.arccos(min(1.0, float(model.tangent_at(0.03) @ tan))))
+            rows.append((np.median(d) * 1e3, np.sqrt(np.mean(d**2)) * 1e3, np.linalg.norm(model.tip - truth[-1]) * 1e3,
+                         ang))
+        r = np.array(rows).reshape(-1, 4)
+        col = [f"{r[:, k].mean():.2f} / {np.median(r[:, k]):.2f} / {r[:, k].max():.2f}" if len(r) else "—"
+               for k in range(4)]
+        cols.append(col + [f"{fails}/{worlds}"])
+    for k, label in enumerate(labels + ("scan failures",)):
+        t.add_row(label, cols[0][k], cols[1][k])
     console.print(t)
-    console.print(f"scan failures: {fails}/{worlds}")
 
 
 def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.jpg")):
