@@ -191,6 +191,22 @@ def bench_real(segmenters, limit=None):
         strays.add_row(seg_name, str(sum(wrong)), str(fixed), str(t.strays), str(t.frame_strays),
                        f"{np.mean(t.count_ok_but_frame):.3f}")
     console.print(strays)
+    # The photo-based centring that scan_cable applies before 3D (centre_on_image) on the real photos: the
+    # classical pipeline's instances as they are and centred, against the annotated centrelines.
+    errs = {"as the pipeline gives them": [], "centred on the photo": []}
+    for _, rgb, _, lines in items:
+        r = perceive_dlo(rgb, segmenter=None, method="classical")
+        if not r.ok:
+            continue
+        for label, pts in (("as the pipeline gives them", [i.points for i in r.instances]),
+                           ("centred on the photo", [centre_on_image(i, rgb).points for i in r.instances])):
+            errs[label] += score_instances(pts, lines).centreline_errors
+    centred = Table(title="centreline error of the classical pipeline's true instances, px")
+    for c in ("instances", "true instances", "mean", "median"):
+        centred.add_column(c)
+    for label, e in errs.items():
+        centred.add_row(label, str(len(e)), f"{np.mean(e):.3f}", f"{np.median(e):.3f}")
+    console.print(centred)
 
 
 def bench_resolution(segmenters, factors=(0.25, 0.5, 1.0, 2.0, 3.0), limit=None):
