@@ -46,7 +46,7 @@ from scipy import sparse
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 from skimage.morphology import skeletonize
 
-from perception.curves import fit_splines, resample_polylines
+from perception.curves import fit_spline, fit_splines, resample_polylines
 from perception.types import REFERENCE_CABLE_WIDTH_PX, REFERENCE_SIDE_PX, CableInstance, DloResult
 
 _OFFSETS_HALF = ((0, 1), (1, 0), (1, 1), (1, -1))  # (dy, dx): each undirected 8-neighbour link once
@@ -400,18 +400,16 @@ def centre_on_image(instance: CableInstance, rgb: np.ndarray, reach_px: float = 
     A segmenter's mask is a noisy copy of the cable's outline (its edge pixels are where blur, noise and JPEG
     put them), so a centreline centred on the mask wanders by 0.3–0.5 px, and between two views 0.5 px is
     2–3 mm of depth at 0.3 m. The photo's profile across a cable is mirror-symmetric about the cable's axis
-    (cable between two stretches of surface): at points every 2 px along the spline, the colour is sampled
-    along the normal (bilinear, every ¼ px, lightly blurred) and each point is moved to the shift (within
-    `reach_px`, plus a fraction of a sample) at which the profile out to one radius + `margin_px` on either
-    side best matches its mirror image — the summed squared difference, averaged over the neighbours within `window_px` along the cable,
-    its minimum found to a fraction of a sample; then the spline is refitted as the instance stage fits it.
-    On the bench's renders (procedural backgrounds, blur, noise, JPEG) and the MuJoCo cell's frames this
-    brings the classical pipeline's centreline from 0.41 / 0.44 px RMS to 0.27 / 0.28 px of the true
-    projected wire (docs/perception.md, "3D shape"). A lopsided surround — a shadow along one side, a cable
-    lying alongside — pulls the centre toward it by at most `reach_px`.
+    (cable between two stretches of surface): at points every 2 px along the spline, the colour (or grey level)
+    is sampled along the normal (bilinear, every ¼ px, lightly blurred) and each point is moved to the shift
+    (within `reach_px`, plus a fraction of a sample) at which the profile out to one radius + `margin_px` on
+    either side best matches its mirror image: the summed squared difference, averaged over the neighbours
+    within `window_px` along the cable, its minimum found to a fraction of a sample. The spline is then refitted
+    as the instance stage fits it. On the bench's renders (procedural backgrounds, blur, noise, JPEG) and the
+    MuJoCo cell's frames this brings the classical pipeline's centreline from 0.41 / 0.44 px RMS to 0.27 /
+    0.28 px of the true projected wire (docs/perception.md, "3D shape"). A lopsided surround (a shadow along one
+    side, a cable lying alongside) pulls the centre toward it by at most `reach_px`.
     """
-    from perception.curves import fit_spline
-
     p = params or DloParams()
     n = max(int(round(instance.length_px / 2.0)) + 1, 2)
     pts = instance.sample(n)
@@ -435,7 +433,7 @@ def centre_on_image(instance: CableInstance, rgb: np.ndarray, reach_px: float = 
         return instance  # off the photo
     img = cv2.GaussianBlur(np.ascontiguousarray(rgb[y0:y1, x0:x1], dtype=np.float32), (0, 0), 0.7)
     prof = cv2.remap(img, (map_x - x0).astype(np.float32), (map_y - y0).astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_REPLICATE)  # N×M×3
+                     borderMode=cv2.BORDER_REPLICATE).reshape(len(pts), len(offs), -1)  # N×M×channels
     shifts = np.arange(-ks, ks + 1)
     cost = np.empty((len(pts), len(shifts)))
     for i, s in enumerate(shifts):

@@ -752,12 +752,13 @@ def test_glossy_cables_on_a_white_table_are_kept():
         assert res.ok and len(res.instances) == 2, (method, res.reason)
 
 
-def _photo_of(curve: np.ndarray, width: float, seed: int = 0, shadow: bool = False) -> np.ndarray:
-    """An RGB photo of a thin cable along `curve`: anti-aliased, on a mottled surface, blurred, noisy."""
+def _photo_of(curve: np.ndarray, width: float, seed: int = 0, shadow: bool = False, mottle: float = 60.0) -> np.ndarray:
+    """An RGB photo of a thin cable along `curve`: anti-aliased, on a surface mottled by ±`mottle` (1 σ),
+    blurred, noisy."""
     rng = np.random.default_rng(seed)
     h, w = 480, 640
     surface = cv2.GaussianBlur(rng.normal(0, 1, (h, w, 3)).astype(np.float32), (0, 0), 6)
-    img = np.float32([150, 140, 120]) + 60 * surface / surface.std()
+    img = np.float32([150, 140, 120]) + mottle * surface / surface.std()
     d = np.gradient(curve, axis=0)
     n = np.stack([-d[:, 1], d[:, 0]], 1) / np.linalg.norm(d, axis=1, keepdims=True)
 
@@ -796,6 +797,9 @@ def test_centre_on_image_puts_a_wandering_centreline_on_the_cables_axis():
     assert before > 0.4
     assert after < 0.25 and after < 0.5 * before and out.tck is not None  # measured: 0.43 → 0.19 px and abs(out.length_px - inst.length_px) < 3.0
     assert np.linalg.norm(out.points[0] - inst.points[0]) < 2.0  # the ends stay where they were along it
+    # A mono camera's photo (on a calmer surface: in grey the cable stands out by 70 levels, not by its hue).
+    grey = centre_on_image(inst, cv2.cvtColor(_photo_of(truth, width=4.5, mottle=15.0), cv2.COLOR_RGB2GRAY))
+    assert float(np.sqrt(np.mean(_dist_to_curve(grey.points, truth) ** 2))) < 0.25  # measured 0.12 px
 
 
 def test_centre_on_image_moves_a_point_by_at_most_its_reach():
