@@ -7,7 +7,8 @@ Parts:
 - real: ../shared/data/cables_real_dev (60 real photos with per-cable masks and centrelines): mask IoU, instance
   count accuracy, instance F1, mean centreline error (perception.metrics defines them), for the learned and the
   classical segmenter, auto (perceive_dlo's choice between them per image), and for the ground-truth mask (the
-  instance stage alone). `--segmenters` picks the rows of every 2D part.
+  instance stage alone); where the count is lost (strays); the classical instances' centreline error as they
+  are and centred on the photo. `--segmenters` picks the rows of every 2D part.
 - resolution: the real photos resized to 160×120 … 1920×1440 and scored in the 640×480 frame: the same view at
   another resolution should give the same cables (and cost about the same).
 - perturbed: the real photos darker, overexposed, under gamma, a colour cast, uneven light, noise and defocus.
@@ -17,11 +18,13 @@ Parts:
 - thick: cables wider than the segmenters are made for (procedural scenes of 20–40 px cables, the dev photos'
   centres enlarged ×3), with and without perceive_dlo's `cable_width_px`.
 - shape3d: a cable (random smooth 3D curve, 2 mm thick) rendered by an exact pinhole model into 3–5 gripper-camera
-  views at 0.25–0.35 m; RGB → segmentation → instance → `triangulate_cable`; RMS 3D error vs the true curve.
+  views at 0.25–0.35 m; RGB → segmentation → instance (→ centred on the photo) → `triangulate_cable`; RMS 3D
+  error vs the true curve.
 - tip: a grasped cable's stick-out rendered in the gripper camera (fixed depth) and the side camera (unknown
   scale): `select_tip` + both corrections of seed 001 §V; tip position error and direction error.
 - scan: the scan_cable skill on randomised simulated cells (the cell's own segmenter and cameras): the 3D
-  model's distance to the true centreline, its tip error and its tangent where grasp takes the wire.
+  model's distance to the true centreline, its tip error and its tangent where grasp takes the wire, with the
+  views centred on the photo (the skill's default) and without.
 - speed: per 640×480 photo, the instance + spline stage and the full pipeline with the learned segmenter.
 Simulator/render ground truth is used here only, never by perception itself.
 """
