@@ -33,8 +33,8 @@ class ScanCable(Skill):
 
     The target is chosen by ``rule``: ``colour`` (the longest instance whose colour is nearest ``colour``) or
     ``nearest`` (the instance with an endpoint nearest to where ``expected_tip``, base-frame metres, projects).
-    A shape shorter than ``min_length_m`` or higher than ``max_height_m`` above the anchor frame (the table) is
-    not believed.
+    A shape shorter than ``min_length_m``, higher than ``max_height_m`` above the anchor frame (the table) or
+    lower than ``max_depth_m`` below it is not believed.
     Measures the views that saw it (``views_found``), the visible length (``length_m``), the tip position and
     direction (base frame), the median triangulation residual (``residual_mm``) and the perception time
     (``perception_ms``). Fails with ``cable_not_found`` when fewer than two views see a matching cable and with
@@ -59,6 +59,7 @@ class ScanCable(Skill):
         settle_s: float = Field(0.1, ge=0, description="cell seconds to wait before each image")
         min_length_m: float = Field(0.05, gt=0, description="a shorter 3D shape is not believed, m")
         max_height_m: float = Field(0.05, gt=0, description="the wire lies at most this high above the anchor, m")
+        max_depth_m: float = Field(0.05, gt=0, description="the wire lies at most this far below the anchor, m")
         max_fit_m: float = Field(0.005, gt=0, description="the eq. 4 spline may depart this far (RMS) from its "
                                                            "triangulated samples, m")
         centre_on_image: bool = Field(True, description="re-centre each view's cable on the photo, to a fraction "
@@ -121,12 +122,16 @@ class ScanCable(Skill):
             self.fail("shape_not_found", shape.reason or "triangulation failed")
         points = orient_to_tip(shape.evaluate(300), anchor)
         model = CableModel(points=points, shape=shape, colour=tuple(np.median(colours, axis=0).tolist()))
-        height = float(np.max(points[:, 2] - (anchor[2] if anchor is not None else 0.0)))
-        self.measure(length_m=model.length_m, max_height_m=height)
-        if model.length_m < p.min_length_m or height > p.max_height_m:
-            # near-parallel rays (too short a baseline) put the wire anywhere along them
-            self.fail("shape_not_found", f"implausible 3D shape: {model.length_m * 1000:.0f} mm long, up to "
-                                         f"{height * 1000:.0f} mm above the warehouse (baseline too short?)")
+        z = points[:, 2] - (anchor[2] if anchor is not None else 0.0)
+        height, depth = float(np.max(z)), float(np.max(-z))
+        self.measure(length_m=model.length_m, max_height_m=height, max_depth_m=depth)
+        if model.length_m < p.min_length_m or height > p.max_height_m or depth > p.max_depth_m:
+            # near-parallel rays (too short a baseline) put the wire anywhere along them, and so do views whose
+            # baseline runs along the wire (every point matches anywhere along it)
+            self.fail("shape_not_found", f"implausible 3D shape: {model.length_m * 1000:.0f} mm long, at "
+                                         f"{-depth * 1000:+.0f} to {height * 1000:+.0f} mm in height from the "
+                                         f"{p.anchor_frame} (allowed {-p.max_depth_m * 1000:+.0f} to "
+                                         f"{p.max_height_m * 1000:+.0f} mm; baseline too short, or along the wire?)")
         d = model.tip_direction()
         self.measure(length_m=model.length_m, tip=model.tip, tip_direction=d,
                      residual_mm=float(np.median(shape.residual_m)) * 1000)

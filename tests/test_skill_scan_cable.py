@@ -69,6 +69,22 @@ def test_views_without_a_baseline_do_not_triangulate(cell):
     assert rec.cause == "shape_not_found", rec.message
 
 
+def test_a_shape_below_the_anchor_is_not_believed(cell):
+    """The wire lies on the warehouse, 3 cm below the terminal's hole: with the hole as the anchor and 2 cm
+    allowed below it, the scan is refused as implausible (as a shape whose depth the views left free, reaching
+    under the table, would be); the default 5 cm lets it through."""
+    params = {"views": 3, "anchor_frame": "hole_terminal_1"}
+    status, rec = run_skill(cell, "scan_cable", {**params, "max_depth_m": 0.02})
+    assert status == Status.FAILURE and rec.cause == "shape_not_found", rec.message
+    assert "allowed -20 to +50 mm" in rec.message and 0.02 < rec.measurements["max_depth_m"] < 0.035
+    other = open_cell()
+    try:
+        status, rec = run_skill(other, "scan_cable", params)
+        assert status == Status.SUCCESS, rec.message
+    finally:
+        other.close()
+
+
 def test_the_rule_picks_the_target_among_two_wires():
     c = open_cell(overrides={"sim": {"cable_count": 2}})
     try:
