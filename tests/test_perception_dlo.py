@@ -795,7 +795,8 @@ def test_centre_on_image_puts_a_wandering_centreline_on_the_cables_axis():
     out = centre_on_image(inst, photo)
     after = float(np.sqrt(np.mean(_dist_to_curve(out.points, truth) ** 2)))
     assert before > 0.4
-    assert after < 0.25 and after < 0.5 * before and out.tck is not None  # measured: 0.43 → 0.19 px and abs(out.length_px - inst.length_px) < 3.0
+    assert after < 0.25 and after < 0.5 * before  # measured: 0.43 → 0.19 px
+    assert out.tck is not None and abs(out.length_px - inst.length_px) < 3.0
     assert np.linalg.norm(out.points[0] - inst.points[0]) < 2.0  # the ends stay where they were along it
     # A mono camera's photo (on a calmer surface: in grey the cable stands out by 70 levels, not by its hue).
     grey = centre_on_image(inst, cv2.cvtColor(_photo_of(truth, width=4.5, mottle=15.0), cv2.COLOR_RGB2GRAY))
