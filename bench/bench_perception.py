@@ -457,10 +457,11 @@ def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
     each view's cable re-centred on the photo first (`centre_on_image`, as scan_cable does)."""
     rng = np.random.default_rng(seed)
     rows = []
-    methods = (("eqs. 2–4 + matching", False), ("+ n-view refinement", True),
-               ("+ centred on the photo", True))  # perception.dlo.centre_on_image on each view first
+    # (name, n-view refinement, each view's cable centred on the photo first: perception.dlo.centre_on_image)
+    methods = (("eqs. 2–4 + matching", False, False), ("+ n-view refinement", True, False),
+               ("+ centred on the photo", True, True))
     for n_views in (3, 5):
-        res = {m: ([], 0, []) for m, _ in methods}
+        res = {m: ([], 0, []) for m, _, _ in methods}
         for _ in track(range(trials), description=f"shape3d/{n_views} views", console=console):
             curve = random_cable_3d(rng)
             height = rng.uniform(0.25, 0.35)
@@ -475,9 +476,9 @@ def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
                     continue
                 views.append(View(r.instances[0], K640, T))
                 centred.append(View(centre_on_image(r.instances[0], rgb), K640, T))
-            for m, refine in methods:
+            for m, refine, on_photo in methods:
                 errs, fails, ends = res[m]
-                vs = centred if m == methods[-1][0] else views
+                vs = centred if on_photo else views
                 shape = triangulate_cable(vs, refine=refine) if len(vs) >= 2 else None
                 if shape is None or not shape.ok:
                     res[m] = (errs, fails + 1, ends)
@@ -488,7 +489,7 @@ def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
                 e = [np.linalg.norm(est[[0, -1]] - curve[[0, -1]], axis=1).max(),
                      np.linalg.norm(est[[0, -1]] - curve[[-1, 0]], axis=1).max()]
                 ends.append(min(e))
-        for m, _ in methods:
+        for m, _, _ in methods:
             rows.append((n_views, m, *res[m]))
     name = segmenter if isinstance(segmenter, str) else ("learned" if segmenter is not None else "classical")
     t = Table(title=f"3D shape from gripper-camera views at 0.25–0.35 m, baselines up to ±{baseline * 100:.0f} cm "
@@ -697,17 +698,16 @@ def bench_scan(worlds=12, views=3, first_seed=100):
                     continue
                 model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
                 truth = cell.truth.centreline()
+                a, b = cell.truth.point_from_tip(0.035), cell.truth.point_from_tip(0.025)
             finally:
                 cell.close()
             # Distance to the true wire's polyline (its points lie several mm apart: the distance to the
             # nearest of them would measure their spacing).
             d = point_to_polyline(model.points, truth)[0]
-            s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(truth, axis=0), axis=1))]
-            a, b = (np.array([np.interp(s[-1] - x, s, truth[:, k]) for k in range(3)]) for x in (0.035, 0.025))
             tan = (b - a) / np.linalg.norm(b - a)
             ang = np.degrees(np.arccos(min(1.0, float(model.tangent_at(0.03) @ tan))))
-            rows.append((np.median(d) * 1e3, np.sqrt(np.mean(d**2)) * 1e3, np.linalg.norm(model.tip - truth[-1]) * 1e3,
-                         ang))
+            rows.append((np.median(d) * 1e3, np.sqrt(np.mean(d**2)) * 1e3,
+                         np.linalg.norm(model.tip - truth[-1]) * 1e3, ang))
         r = np.array(rows).reshape(-1, 4)
         col = [f"{r[:, k].mean():.2f} / {np.median(r[:, k]):.2f} / {r[:, k].max():.2f}" if len(r) else "—"
                for k in range(4)]

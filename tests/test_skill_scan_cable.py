@@ -24,9 +24,8 @@ def _errors(cell):
     model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
     truth = cell.truth.centreline()
     d = point_to_polyline(model.points, truth)[0]
-    s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(truth, axis=0), axis=1))]
-    at = [np.array([np.interp(s[-1] - x, s, truth[:, k]) for k in range(3)]) for x in (0.035, 0.025)]
-    t = (at[1] - at[0]) / np.linalg.norm(at[1] - at[0])
+    a, b = cell.truth.point_from_tip(0.035), cell.truth.point_from_tip(0.025)
+    t = (b - a) / np.linalg.norm(b - a)
     ang = float(np.degrees(np.arccos(min(1.0, model.tangent_at(0.03) @ t))))
     return float(np.sqrt(np.mean(d**2))), float(np.linalg.norm(model.tip - truth[-1])), ang
 
@@ -41,18 +40,16 @@ def test_scan_finds_the_wire_and_its_tip(cell):
     assert any(kind == "overlay" for kind, _ in rec.artifacts)
 
 
-def test_centring_each_view_on_the_photo_is_what_brings_the_shape_under_a_millimetre():
+def test_centring_each_view_on_the_photo_is_what_brings_the_shape_under_a_millimetre(cell):
     """The same scan with the views' cables centred on the mask only: 1.2 mm RMS and 3.9° on this cell."""
-    scan(cell := open_cell(), centre_on_image=False)
+    scan(cell)
+    rms, _, ang = _errors(cell)
+    other = open_cell()
     try:
-        rms_mask, _, ang_mask = _errors(cell)
+        scan(other, centre_on_image=False)
+        rms_mask, _, ang_mask = _errors(other)
     finally:
-        cell.close()
-    scan(cell := open_cell())
-    try:
-        rms, _, ang = _errors(cell)
-    finally:
-        cell.close()
+        other.close()
     assert rms_mask > 0.001 and rms < 0.6 * rms_mask and ang < 0.5 * ang_mask
 
 
