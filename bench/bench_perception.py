@@ -14,7 +14,8 @@ Parts:
 - perturbed: the real photos darker, overexposed, under gamma, a colour cast, uneven light, noise and defocus.
 - orientation: the real photos turned to portrait and mirrored, their annotation with them.
 - sim: frames of the MuJoCo cell (held-out seeds) with ground-truth masks and centrelines: the same figures.
-- procedural: 60 held-out procedural scenes (textured, cluttered backgrounds; models.synth) at 640×480: the same.
+- procedural: 60 held-out procedural scenes (textured, cluttered backgrounds; models.synth) at 640×480: the same,
+  against each cable's visible stretches (`visible_parts`), and the instance stage alone on the exact masks.
 - thick: cables wider than the segmenters are made for (procedural scenes of 20–40 px cables, the dev photos'
   centres enlarged ×3), with and without perceive_dlo's `cable_width_px`.
 - shape3d: a cable (random smooth 3D curve, 2 mm thick) rendered by an exact pinhole model into 3–5 gripper-camera
@@ -52,7 +53,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from models.synth import _background, _clutter, _degrade  # noqa: E402  (procedural backgrounds for renders)
 from perception.curves import point_to_polyline  # noqa: E402
 from perception.dlo import DloParams, _near_border, centre_on_image, extract_instances, perceive_dlo  # noqa: E402
-from perception.metrics import mask_iou, score_instances  # noqa: E402
+from perception.metrics import mask_iou, score_instances, visible_parts  # noqa: E402
 from perception.segment import LearnedSegmenter  # noqa: E402
 from perception.tip import gripper_camera_correction, grasped_instance, select_tip, side_camera_correction  # noqa: E402
 from perception.triangulate import View, project_points, triangulate_cable  # noqa: E402
@@ -137,6 +138,16 @@ def _tally(seg_name, seg, frames, label, factor=1.0, cable_width=None):
     return t, ms, used
 
 
+def _instances_on_truth(frames):
+    """The instance stage alone (`extract_instances`, no image) on each frame's ground-truth mask, pooled."""
+    t = Tally()
+    for _, gt, lines in frames:
+        r = extract_instances(gt)
+        t.failures += not r.ok
+        t.add(None, gt, [i.points for i in r.instances], lines)
+    return t
+
+
 def _score_segmenters(table, segmenters, frames, label):
     """A row per segmenter (`_tally`); the auto row is named with how many images it gave to the learned one.
     Returns the tallies by segmenter."""
@@ -173,14 +184,9 @@ def load_dev(limit=None):
 def bench_real(segmenters, limit=None):
     items = load_dev(limit)
     table = _table(f"real photos: {DEV.name} ({len(items)} images, 640×480)")
-    oracle = Tally()
-    for name, _, gt_mask, lines in items:
-        r = extract_instances(gt_mask)
-        oracle.failures += not r.ok
-        oracle.add(None, gt_mask, [i.points for i in r.instances], lines)
-    tallies = _score_segmenters(table, segmenters, [(rgb, gt_mask, lines) for _, rgb, gt_mask, lines in items],
-                                "real")
-    table.add_row(*oracle.row("ground-truth mask"))
+    frames = [(rgb, gt_mask, lines) for _, rgb, gt_mask, lines in items]
+    tallies = _score_segmenters(table, segmenters, frames, "real")
+    table.add_row(*_instances_on_truth(frames).row("ground-truth mask"))
     console.print(table)
     # Where the count is lost: predictions on no annotated cable, and how many of them end at the frame (where
     # the annotation leaves out many short cable ends). A diagnostic, not a figure to hold against the aim.
@@ -326,7 +332,9 @@ def bench_procedural(segmenters, n=60, seed=9_000_001):
     """Held-out procedural scenes (models.synth, a seed no training run uses), drawn at the segmenter's working
     resolution and enlarged ×2 to 640×480: textured and cluttered backgrounds that real dev photos lack."""
     table = _table(f"procedural scenes: {n} held out (seed {seed}, 640×480)")
-    _score_segmenters(table, segmenters, procedural_scenes(n, seed), "procedural")
+    frames = procedural_scenes(n, seed)
+    _score_segmenters(table, segmenters, frames, "procedural")
+    table.add_row(*_instances_on_truth(frames).row("ground-truth mask"))
     console.print(table)
 
 
@@ -378,12 +386,10 @@ def procedural_scenes(n=60, seed=9_000_001, widths=(1.5, 10.0)):
         s = sample_for_index(seed, i, 240, 320, widths)
         rgb = cv2.resize(s.rgb, (640, 480), interpolation=cv2.INTER_LINEAR)
         gt = cv2.resize(s.mask * np.uint8(255), (640, 480), interpolation=cv2.INTER_NEAREST)
-        lines = []
-        for line in s.centrelines:  # the visible part of each cable, in photo pixels
-            px = line * 2 + 0.5
-            px = px[(px[:, 0] >= 0) & (px[:, 0] < 640) & (px[:, 1] >= 0) & (px[:, 1] < 480)]
-            if len(px) > 30:
-                lines.append(px)
+        # The visible stretches of each cable, in photo pixels: a cable under an occluder or out of the frame and
+        # back is two pieces, one hidden whole none; the shortest is the instance stage's 60 px (30 as drawn).
+        lines = [part * 2 + 0.5 for line in s.centrelines
+                 for part in visible_parts(line, s.mask, DloParams().min_length_px / 2)]
         scenes.append((rgb, gt, lines))
     return scenes
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
@@ -83,3 +84,32 @@ def score_instances(pred: list[np.ndarray], gt: list[np.ndarray], tol_px: float 
             inside = d[~beyond] if (~beyond).any() else d
             score.centreline_errors.append(float(inside.mean()))
     return score
+
+
+def visible_parts(line: np.ndarray, mask: np.ndarray, min_length_px: float, max_gap: int = 2) -> list[np.ndarray]:
+    """The stretches of a drawn cable's centreline `line` (N×2 px, x y) that the 0/1 or 0/255 visibility `mask`
+    shows, each at least `min_length_px` long: a cable that runs under an occluder or out of the frame and back
+    is seen as two pieces, and one hidden whole is not seen. A point counts as shown where the mask holds a
+    pixel within one px of it (rounding, anti-aliased drawing); runs of up to `max_gap` hidden points are
+    bridged."""
+    h, w = mask.shape[:2]
+    near = cv2.dilate((mask > 0).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    ij = np.round(line).astype(int)
+    inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+    shown = np.zeros(len(line), bool)
+    shown[inside] = near[ij[inside, 1], ij[inside, 0]]
+    # Bridge short hidden runs between shown points, then cut at the rest.
+    hidden = np.flatnonzero(~shown)
+    if len(hidden):
+        starts = hidden[np.r_[True, np.diff(hidden) > 1]]
+        ends = hidden[np.r_[np.diff(hidden) > 1, True]]
+        for a, b in zip(starts, ends):
+            if b - a + 1 <= max_gap and a > 0 and b < len(line) - 1 and inside[a:b + 1].all():
+                shown[a:b + 1] = True
+    parts = []
+    edges = np.flatnonzero(np.diff(np.r_[0, shown.astype(np.int8), 0]))
+    for a, b in zip(edges[::2], edges[1::2]):
+        piece = line[a:b]
+        if len(piece) >= 2 and np.linalg.norm(np.diff(piece, axis=0), axis=1).sum() >= min_length_px:
+            parts.append(piece)
+    return parts

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
 from perception.curves import point_to_polyline
-from perception.metrics import mask_iou, score_instances
+from perception.metrics import mask_iou, score_instances, visible_parts
 
 
 def _line(x0, y0, x1, y1, n=50):
@@ -53,3 +54,34 @@ def test_mask_iou_counts():
     a[:5] = 255
     b[:, :5] = 255
     assert mask_iou(a, b) == (25, 75)
+
+
+def _drawn(line, width=3, shape=(60, 200)):
+    mask = np.zeros(shape, np.uint8)
+    cv2.polylines(mask, [np.round(line).astype(np.int32).reshape(-1, 1, 2)], False, 1, width)
+    return mask
+
+
+def test_visible_parts_split_a_cable_at_an_occluder_and_drop_a_hidden_one():
+    line = _line(10, 30, 190, 30, n=91)  # 180 px long, a point every 2 px
+    mask = _drawn(line)
+    mask[:, 95:115] = 0  # an occluder across it, 20 px wide
+    parts = visible_parts(line, mask, min_length_px=30)
+    assert len(parts) == 2
+    assert parts[0][-1, 0] < 95 and parts[1][0, 0] >= 114  # cut where the occluder is, not beside it
+    assert visible_parts(line, np.zeros_like(mask), min_length_px=30) == []  # hidden whole: not seen
+    # A short stretch left visible is shorter than asked for and is not a part.
+    mask[:, 40:] = 0
+    assert len(visible_parts(line, mask, min_length_px=40)) == 0
+
+
+def test_visible_parts_bridge_a_point_of_rounding_and_cut_at_the_frame():
+    line = _line(10, 30, 190, 30, n=91)
+    mask = _drawn(line, width=1)
+    mask[:, 100:103] = 0  # a 3 px nick: one or two hidden points, bridged
+    assert len(visible_parts(line, mask, min_length_px=30)) == 1
+    # A cable that leaves the frame and comes back is two parts.
+    out_and_back = np.concatenate([_line(20, 30, 20, -20, n=26), _line(40, -20, 40, 40, n=31)])
+    parts = visible_parts(out_and_back, np.ones((60, 200), np.uint8), min_length_px=20)
+    assert len(parts) == 2
+    assert all((np.round(p[:, 1]) >= 0).all() for p in parts)  # every point on a pixel of the frame
