@@ -252,6 +252,7 @@ def _perturbations():
         "light falloff (×0.45 → ×1.15 across)": lambda x: scaled(np.linspace(0.45, 1.15, x.shape[1])[None, :, None])(x),
         "sensor noise (σ 8)": lambda x: np.clip(x + rng.normal(0, 8, x.shape), 0, 255).astype(np.uint8),
         "defocus (Gaussian σ 1.5 px)": lambda x: cv2.GaussianBlur(x, (0, 0), 1.5),
+        "grey (a mono camera)": lambda x: np.repeat(cv2.cvtColor(x, cv2.COLOR_RGB2GRAY)[..., None], 3, axis=2),
     }
 
 
@@ -261,10 +262,14 @@ def _variants_table(title, column, segmenters, frames, variants, label):
     t = Table(title=title)
     for c in ("segmenter", column, "IoU (pooled)", "count acc", "instance F1", "centreline err px"):
         t.add_column(c)
-    for seg_name, seg in segmenters.items():
-        for name, change in variants.items():
-            fr = frames if change is None else [change(*f) for f in frames]
-            row = _tally(seg_name, seg, fr, f"{label}/{name}")[0].row(seg_name)
+    rows = {}
+    for name, change in variants.items():  # each variant made once: every segmenter reads the same frames
+        fr = frames if change is None else [change(*f) for f in frames]
+        for seg_name, seg in segmenters.items():
+            rows[seg_name, name] = _tally(seg_name, seg, fr, f"{label}/{name}")[0].row(seg_name)
+    for seg_name in segmenters:
+        for name in variants:
+            row = rows[seg_name, name]
             t.add_row(seg_name, name, row[1], row[3], row[4], row[5])
     console.print(t)
 

@@ -111,8 +111,16 @@ def shadow_like(rgb: np.ndarray, background: np.ndarray, max_residual: float,
     return (k >= gain_range[0]) & (k <= gain_range[1]) & (residual < max_residual)
 
 
+def is_grey(rgb: np.ndarray, max_spread: int = 3, max_share: float = 0.01) -> bool:
+    """True for a photo without colour (a mono camera's, or a grey one stored as RGB): at most `max_share` of its
+    pixels have channels more than `max_spread` apart (JPEG and a hot pixel leave a few)."""
+    r, g, b = cv2.split(np.ascontiguousarray(rgb))
+    spread = cv2.max(cv2.max(cv2.absdiff(r, g), cv2.absdiff(g, b)), cv2.absdiff(r, b))
+    return cv2.countNonZero((spread > max_spread).view(np.uint8)) <= max_share * spread.size
+
+
 def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_contrast: float = 12.0,
-                      min_area_px: int = 60, shadow_residual: float = 0.05,
+                      min_area_px: int = 60, shadow_residual: float = 0.05, grey_shadow_min_gain: float = 0.7,
                       reference_side_px: float = REFERENCE_SIDE_PX) -> SegmentationResult:
     """Cables as thin structures that differ in colour from the local background (plain-ish backgrounds).
 
@@ -125,6 +133,9 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
     shadow_residual: pixels that are the background in shadow within this residual are not foreground
     (`shadow_like`; 0 keeps them). Cables cast soft shadows beside themselves, which would widen the mask
     and shift the centreline toward the shadow.
+    grey_shadow_min_gain: in a photo without colour (`is_grey`) every darker pixel is a darker copy of the
+    background, so the residual tells a shadow from nothing; there a pixel is shadow only when it keeps at
+    least this share of the background's light (a soft contact shadow), and a cable darker than that stays.
     """
     t0 = time.perf_counter()
     reason = check_image(rgb)
@@ -148,7 +159,8 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
     thr = max(min_contrast, otsu / 4.0)
     fg = dist > thr
     if shadow_residual > 0:
-        fg &= ~shadow_like(small, cv2.cvtColor(bg8, cv2.COLOR_LAB2RGB), shadow_residual)
+        gains = (grey_shadow_min_gain, 0.97) if is_grey(small) else (0.5, 0.97)
+        fg &= ~shadow_like(small, cv2.cvtColor(bg8, cv2.COLOR_LAB2RGB), shadow_residual, gains)
     fg = fg.astype(np.uint8) * 255
     min_area = max(4, int(min_area_px * scale * scale))
     fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))

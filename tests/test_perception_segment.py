@@ -8,7 +8,7 @@ import pytest
 
 from models.synth import sample_for_index
 from models.unet import CableUNet
-from perception.segment import LearnedSegmenter, check_image, segment, segment_classical
+from perception.segment import LearnedSegmenter, check_image, is_grey, segment, segment_classical
 from photos import thick_scene
 
 
@@ -128,6 +128,32 @@ def test_a_cables_drop_shadow_is_not_foreground():
     assert (with_shadow & shadow_only).sum() > 0.3 * shadow_only.sum()  # the shadow alone would be found …
     assert (without & shadow_only).sum() < 0.05 * shadow_only.sum()  # … and is cut away
     assert _iou(without, gt) > 0.8 > _iou(with_shadow, gt)
+
+
+def test_in_a_grey_photo_a_grey_cable_is_kept_and_its_shadow_is_not():
+    """A mono camera's photo: a grey cable at 0.6 of the board's brightness, its soft shadow at 0.75 or more.
+    Without colour both are darker copies of the board; the cable is darker than a contact shadow gets."""
+    board = np.full((240, 320), 200.0, np.float32)
+    t = np.linspace(0, 1, 200)
+    pts = np.stack([30 + 260 * t, 120 + 60 * np.sin(2 * np.pi * t)], axis=1)
+    shade = np.zeros((240, 320), np.float32)
+    cv2.polylines(shade, [np.round(pts + [0, 6]).astype(np.int32).reshape(-1, 1, 2)], False, 1.0, 9, cv2.LINE_AA)
+    shade = cv2.GaussianBlur(shade, (0, 0), 2.0)
+    board *= 1 - 0.25 * shade
+    grey = np.clip(board + np.random.default_rng(1).normal(0, 2, board.shape), 0, 255).astype(np.uint8)
+    poly = np.round(pts).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(grey, [poly], False, 120, 9, cv2.LINE_AA)
+    gt = np.zeros((240, 320), np.uint8)
+    cv2.polylines(gt, [poly], False, 1, 9)
+    rgb = np.repeat(grey[..., None], 3, axis=2)
+    assert is_grey(rgb) and not is_grey(_scene(bg=(225, 225, 220), colour=(25, 25, 25))[0])
+    mask = segment_classical(rgb).mask > 0
+    gt = gt.astype(bool)
+    shadow_only = (shade > 0.3) & ~cv2.dilate(gt.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    assert (mask & gt).sum() > 0.8 * gt.sum()  # the cable (the colour photo's rule took it for shadow) …
+    assert (mask & shadow_only).sum() < 0.05 * shadow_only.sum()  # … and not its shadow
+    colour_rule = segment_classical(rgb, grey_shadow_min_gain=0.5).mask > 0  # the gains a colour photo is read with
+    assert (colour_rule & gt).sum() < 0.2 * gt.sum()
 
 
 def test_a_black_cable_is_not_taken_for_a_shadow():
