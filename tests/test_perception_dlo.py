@@ -79,6 +79,22 @@ def test_two_crossing_cables_stay_two_instances():
     assert {np.argmin([_dist_to_curve(i.points, c).max() for c in (c1, c2)]) for i in res.instances} == {0, 1}
 
 
+@pytest.mark.parametrize("radius", [15.0, 30.0])
+def test_a_cable_that_crosses_itself_in_a_loop_stays_one_cable(radius):
+    """A loop (a trochoid: the cable runs on, turns back over itself and on again): the crossing is the cable's
+    own, and it is chained straight through it both times."""
+    t = np.linspace(-1.2 * np.pi, 1.2 * np.pi, 1500)
+    curve = np.stack([320 + radius * 1.5 * (t - 2 * np.sin(t)), 240 - radius * (1 - 2 * np.cos(t))], axis=1)
+    res = extract_instances(_draw([curve], width=7))
+    assert res.ok, res.reason
+    assert len(res.instances) == 1
+    inst = res.instances[0]
+    length = np.linalg.norm(np.diff(curve, axis=0), axis=1).sum()
+    assert inst.length_px == pytest.approx(length, rel=0.05)
+    assert np.median(_dist_to_curve(inst.points, curve)) < 1.0
+    assert res.crossings >= 1
+
+
 def test_shallow_crossing_of_curved_cables():
     t = np.linspace(0, 1, 400)
     c1 = np.stack([60 + 520 * t, 240 + 120 * np.sin(np.pi * t) - 60], axis=1)
