@@ -94,8 +94,11 @@ def remove_thick(mask: np.ndarray, max_width_px: float) -> np.ndarray:
     return out
 
 
+SHADOW_GAINS = (0.5, 0.97)  # the share of the background's light that a pixel in shadow keeps (`shadow_like`)
+
+
 def shadow_like(rgb: np.ndarray, background: np.ndarray, max_residual: float,
-                gain_range: tuple[float, float] = (0.5, 0.97)) -> np.ndarray:
+                gain_range: tuple[float, float] = SHADOW_GAINS) -> np.ndarray:
     """Pixels that look like the background in shadow: a darker copy of its colour (H×W bool).
 
     A shadow scales the light reaching the surface, so a shadowed pixel p ≈ k·b (RGB, b the local background)
@@ -159,7 +162,7 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
     thr = max(min_contrast, otsu / 4.0)
     fg = dist > thr
     if shadow_residual > 0:
-        gains = (grey_shadow_min_gain, 0.97) if is_grey(small) else (0.5, 0.97)
+        gains = (grey_shadow_min_gain, SHADOW_GAINS[1]) if is_grey(small) else SHADOW_GAINS
         fg &= ~shadow_like(small, cv2.cvtColor(bg8, cv2.COLOR_LAB2RGB), shadow_residual, gains)
     fg = fg.astype(np.uint8) * 255
     min_area = max(4, int(min_area_px * scale * scale))
