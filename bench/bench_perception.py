@@ -13,7 +13,8 @@ Parts:
   another resolution should give the same cables (and cost about the same).
 - perturbed: the real photos darker, overexposed, under gamma, a colour cast, uneven light, noise and defocus.
 - orientation: the real photos turned to portrait and mirrored, their annotation with them.
-- sim: frames of the MuJoCo cell (held-out seeds) with ground-truth masks and centrelines: the same figures.
+- sim: frames of the MuJoCo cell (held-out seeds) with ground-truth masks and the stretches of the wire each camera
+  sees: the same figures.
 - procedural: 60 held-out procedural scenes (textured, cluttered backgrounds; models.synth) at 640×480: the same,
   against each cable's visible stretches (`visible_parts`), and the instance stage alone on the exact masks.
 - thick: cables wider than the segmenters are made for (procedural scenes of 20–40 px cables, the dev photos'
@@ -319,11 +320,9 @@ def bench_sim(segmenters, n_cells=8):
                 for key, m in masks.items():
                     if key.startswith("cable") and m.sum() >= 50:
                         gt |= (m > 0).astype(np.uint8) * 255
+                        # the stretches of the wire this camera sees (not behind the gripper, not out of view)
                         px = project_points(cell.truth.centreline(key), f.K, f.T_base_cam)
-                        ok = (px[:, 0] >= 0) & (px[:, 0] < f.width) & (px[:, 1] >= 0) & (px[:, 1] < f.height)
-                        px = px[ok]
-                        if len(px) >= 2:
-                            lines.append(px)
+                        lines += visible_parts(px, m, DloParams().min_length_px)
                 frames.append((cam, f.rgb, gt, lines))
         finally:
             for close in cell.closers:
