@@ -10,6 +10,8 @@ Definitions (fixed before looking at any figure):
   (its precision below `stray_share` against every one): a false instance, or a cable the annotation left out.
 - centreline error: over true-positive pairs, the mean distance from P's points to G, leaving out the points
   of P that project beyond G's ends (an annotation that stops short of a cable's end is not a lateral error).
+- a render's ground-truth centrelines (set later, after overlays showed cables scored that no mask shows): the
+  stretches of each cable that its mask shows, at least as long as the shortest instance (`visible_parts`).
 """
 
 from __future__ import annotations
@@ -87,9 +89,9 @@ def score_instances(pred: list[np.ndarray], gt: list[np.ndarray], tol_px: float 
 
 
 def visible_parts(line: np.ndarray, mask: np.ndarray, min_length_px: float, max_gap: int = 2) -> list[np.ndarray]:
-    """The stretches of a drawn cable's centreline `line` (N×2 px, x y) that the 0/1 or 0/255 visibility `mask`
-    shows, each at least `min_length_px` long: a cable that runs under an occluder or out of the frame and back
-    is seen as two pieces, and one hidden whole is not seen. A point counts as shown where the mask holds a
+    """The stretches of a cable's true centreline `line` (N×2 px, x y: drawn, or projected into a camera) that the
+    0/1 or 0/255 mask of what is seen of it shows, each at least `min_length_px` long: a cable that runs under an
+    occluder or out of the frame and back is seen as two pieces, and one hidden whole is not seen. A point counts as shown where the mask holds a
     pixel within one px of it (rounding, anti-aliased drawing); runs of up to `max_gap` hidden points are
     bridged."""
     h, w = mask.shape[:2]
