@@ -91,9 +91,9 @@ def score_instances(pred: list[np.ndarray], gt: list[np.ndarray], tol_px: float 
 def visible_parts(line: np.ndarray, mask: np.ndarray, min_length_px: float, max_gap: int = 2) -> list[np.ndarray]:
     """The stretches of a cable's true centreline `line` (N×2 px, x y: drawn, or projected into a camera) that the
     0/1 or 0/255 mask of what is seen of it shows, each at least `min_length_px` long: a cable that runs under an
-    occluder or out of the frame and back is seen as two pieces, and one hidden whole is not seen. A point counts as shown where the mask holds a
-    pixel within one px of it (rounding, anti-aliased drawing); runs of up to `max_gap` hidden points are
-    bridged."""
+    occluder or out of the frame and back is seen as two pieces, and one hidden whole is not seen. A point counts
+    as shown where the mask holds a pixel within one px of it (rounding, anti-aliased drawing); runs of up to
+    `max_gap` hidden points are bridged."""
     h, w = mask.shape[:2]
     near = cv2.dilate((mask > 0).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     ij = np.round(line).astype(int)
