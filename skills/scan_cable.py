@@ -130,7 +130,7 @@ class ScanCable(Skill):
             # baseline runs along the wire (every point matches anywhere along it)
             self.fail("shape_not_found", f"implausible 3D shape: {model.length_m * 1000:.0f} mm long, at "
                                          f"{-depth * 1000:+.0f} to {height * 1000:+.0f} mm in height from the "
-                                         f"{p.anchor_frame} (allowed {-p.max_depth_m * 1000:+.0f} to "
+                                         f"{p.anchor_frame if anchor is not None else 'base frame'} (allowed {-p.max_depth_m * 1000:+.0f} to "
                                          f"{p.max_height_m * 1000:+.0f} mm; baseline too short, or along the wire?)")
         d = model.tip_direction()
         self.measure(length_m=model.length_m, tip=model.tip, tip_direction=d,
