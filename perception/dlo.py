@@ -47,6 +47,7 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components
 from skimage.morphology import skeletonize
 
 from perception.curves import fit_spline, fit_splines, resample_polylines
+from perception.segment import LAB_WEIGHTS
 from perception.types import REFERENCE_CABLE_WIDTH_PX, REFERENCE_SIDE_PX, CableInstance, DloResult
 
 _OFFSETS_HALF = ((0, 1), (1, 0), (1, 1), (1, -1))  # (dy, dx): each undirected 8-neighbour link once
@@ -406,8 +407,9 @@ def centre_on_image(instance: CableInstance, rgb: np.ndarray, reach_px: float = 
     either side best matches its mirror image: the summed squared difference, averaged over the neighbours
     within `window_px` along the cable, its minimum found to a fraction of a sample. The spline is then refitted
     as the instance stage fits it. On the bench's renders (procedural backgrounds, blur, noise, JPEG) and the
-    MuJoCo cell's frames this brings the classical pipeline's centreline from 0.41 / 0.44 px RMS to 0.27 /
-    0.28 px of the true projected wire (docs/perception.md, "3D shape"). A lopsided surround (a shadow along one
+    MuJoCo cell's frames this brought the classical pipeline's centreline from 0.41 / 0.44 px RMS to 0.27 /
+    0.28 px of the true projected wire, before that pipeline centred on its full-resolution borders
+    (docs/perception.md, "3D shape"). A lopsided surround (a shadow along one
     side, a cable lying alongside) pulls the centre toward it by at most `reach_px`.
     """
     p = params or DloParams()
@@ -459,8 +461,12 @@ def centre_on_image(instance: CableInstance, rgb: np.ndarray, reach_px: float = 
     return CableInstance(points=out, radius_px=instance.radius_px, tck=tck, length_px=length)
 
 
-def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: DloParams | None = None) -> DloResult:
+def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: DloParams | None = None,
+                      fine_mask: np.ndarray | None = None) -> DloResult:
     """Cable instances of a binary mask (H×W bool, or uint8 0/255); `rgb` (H×W×3 uint8) helps at crossings.
+
+    fine_mask: the same foreground with truer borders (`SegmentationResult.fine_mask`, the mask's size): the
+    centreline is centred between its edges, while the cables' graph, widths and checks are read from `mask`.
 
     Returns a DloResult whose instances are sorted by length (longest first); points are px (x, y) at the
     mask's resolution. A mask bigger than the reference view (`DloParams.reference_side_px`) is read at that
@@ -477,8 +483,16 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
     # An image that cannot be read beside this mask (another size, not 8-bit RGB) is left out, here, once.
     if not (isinstance(rgb, np.ndarray) and rgb.shape == (h, w, 3) and rgb.dtype == np.uint8):
         rgb = None
+    fine = None
+    if fine_mask is not None:
+        reason = check_mask(fine_mask)
+        if reason is None and fine_mask.shape[:2] != (h, w):
+            reason = f"is {fine_mask.shape[1]}×{fine_mask.shape[0]} px, the mask {w}×{h}"
+        if reason:
+            return DloResult.failure(f"fine mask: {reason}")
+        fine = _as_bool(fine_mask)
     if p.reference_side_px > 0 and max(h, w) > p.reference_side_px:
-        return _extract_downscaled(m, rgb, p, t0)
+        return _extract_downscaled(m, rgb, p, t0, fine)
     if p.reference_side_px > 0 and max(h, w) != p.reference_side_px:
         k = max(h, w) / p.reference_side_px
         p = replace(p, min_length_px=p.min_length_px * k, seam_min_length_px=p.seam_min_length_px * k,
@@ -490,7 +504,7 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
     if frac > p.max_mask_fraction:
         return DloResult.failure(f"mask covers {frac:.0%} of the image: not a cable mask (check the segmentation)")
     try:
-        result = _extract(m, rgb, p, deadline)
+        result = _extract(m, rgb, p, deadline, fine)
     except _Timeout:
         return DloResult.failure(f"cable graph search exceeded its {p.time_budget_ms:.0f} ms budget (mask too noisy)")
     ms = (time.perf_counter() - t0) * 1e3
@@ -498,7 +512,8 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
     return result
 
 
-def _extract_downscaled(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, t0: float) -> DloResult:
+def _extract_downscaled(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, t0: float,
+                        fine: np.ndarray | None = None) -> DloResult:
     """`extract_instances` of a mask larger than the reference view: run at the reference size (area-averaged,
     so a cable keeps its centre), the instances mapped back to the mask's pixels. Every px constant of the
     stage (pin holes filled, spur and gap allowances, the centring window) then means what it means on a
@@ -508,8 +523,10 @@ def _extract_downscaled(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, t0:
     sw, sh = max(8, int(round(w * s))), max(8, int(round(h * s)))
     small = cv2.resize(m.astype(np.uint8) * np.uint8(255), (sw, sh), interpolation=cv2.INTER_AREA) > 127
     rgb_small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA) if rgb is not None else None
+    fine_small = None if fine is None else cv2.resize(
+        fine.astype(np.uint8) * np.uint8(255), (sw, sh), interpolation=cv2.INTER_AREA) > 127
     res = extract_instances(small, rgb_small, replace(p, time_budget_ms=max(
-        1.0, p.time_budget_ms - (time.perf_counter() - t0) * 1e3)))
+        1.0, p.time_budget_ms - (time.perf_counter() - t0) * 1e3)), fine_small)
     _scale_instances(res.instances, w / sw, h / sh)
     res.elapsed_ms = {"instances": (time.perf_counter() - t0) * 1e3}
     return res
@@ -528,8 +545,10 @@ def _scale_instances(instances: list[CableInstance], fx: float, fy: float) -> No
             inst.tck = (t, [np.asarray(cx) * fx + offset[0], np.asarray(cy) * fy + offset[1]], k)
 
 
-def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: float) -> DloResult:
-    """The stages of the module docstring, 1–6, on a checked mask of the reference view's scale."""
+def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: float,
+             fine: np.ndarray | None = None) -> DloResult:
+    """The stages of the module docstring, 1–6, on a checked mask of the reference view's scale (`fine`: the
+    mask whose edges the paths are centred between; default `m`)."""
     h, w = m.shape
     m255 = m.astype(np.uint8) * np.uint8(255)  # for the distance transform, the skeleton and the result
     dt = cv2.distanceTransform(m255, cv2.DIST_L2, 5)
@@ -554,7 +573,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         polylines, walked = _follow_the_photo(polylines, rgb, m, dt_r, p, deadline)
     paths_r, walked = _trim_and_regrow(polylines, walked, m, dt_r, p, deadline)
     if p.subpixel:
-        paths_r = _centre_paths(paths_r, m.astype(np.float32))
+        paths_r = _centre_paths(paths_r, (m if fine is None else fine).astype(np.float32))
     instances = _cable_instances(paths_r, walked, rgb, p, (h, w))
     if not instances:
         return DloResult.failure("no cable in the image (no centreline longer than "
@@ -1042,7 +1061,7 @@ def _side_contrast(rgb: np.ndarray, centre: np.ndarray, normal: np.ndarray, off:
     for o in (-w, -w + 1, -1, 0, 1, w - 1, w, w + 1):
         acc += flat.take(lin + o, axis=0)
     px = (acc / np.float32(9.0)).astype(np.uint8)[None]  # one row: OpenCV splits a conversion by rows
-    lab = cv2.cvtColor(px, cv2.COLOR_RGB2LAB)[0].astype(np.float32) * np.float32([0.6, 1.0, 1.0])
+    lab = cv2.cvtColor(px, cv2.COLOR_RGB2LAB)[0].astype(np.float32) * LAB_WEIGHTS
     c, left, right = lab[:n], lab[n:2 * n], lab[2 * n:]
     lr = right - left
     u = np.clip(((c - left) * lr).sum(axis=1) / np.maximum((lr * lr).sum(axis=1), 1e-6), 0.0, 1.0)
@@ -1451,16 +1470,19 @@ def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | 
                                 elapsed_ms={"segment": seg_ms, "instances": 0.0, "total": seg_ms})
         res.segmenter = method
         return res, 0.0
-    res = extract_instances(seg.mask, rgb, params)
+    res = extract_instances(seg.mask, rgb, params, seg.fine_mask)
     # The mask returned is the segmentation's foreground near the accepted cables: what the instance stage
-    # rejected (specks, edges, frame artefacts) is not reported as cable.
+    # rejected (specks, edges, frame artefacts) is not reported as cable. Its borders are the finest the
+    # segmenter drew (`fine_mask`); the share explained is of the mask the instance stage read.
     explained = 0.0
+    fine = seg.fine_mask if seg.fine_mask is not None else seg.mask
     if res.ok:
         foreground = np.count_nonzero(seg.mask)
-        res.mask = seg.mask & support_mask(res.instances, seg.mask.shape)
-        explained = np.count_nonzero(res.mask) / foreground if foreground else 0.0
+        support = support_mask(res.instances, seg.mask.shape)
+        explained = np.count_nonzero(seg.mask & support) / foreground if foreground else 0.0
+        res.mask = fine & support
     else:
-        res.mask = seg.mask
+        res.mask = fine
     res.segmenter = seg.method or method
     t2 = time.perf_counter()
     res.elapsed_ms = {"segment": seg_ms, "instances": (t2 - t1) * 1e3, "total": seg_ms + (t2 - t1) * 1e3}

@@ -94,6 +94,7 @@ def remove_thick(mask: np.ndarray, max_width_px: float) -> np.ndarray:
     return out
 
 
+LAB_WEIGHTS = np.float32([0.6, 1.0, 1.0])  # L, a, b in colour distances: shading moves lightness more than hue
 SHADOW_GAINS = (0.5, 0.97)  # the share of the background's light that a pixel in shadow keeps (`shadow_like`)
 
 
@@ -156,13 +157,13 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
     bg8 = np.stack([cv2.medianBlur(np.ascontiguousarray(lab8[..., c]), k) for c in range(3)], axis=-1)
     bg = bg8.astype(np.float32)
     lab = lab8.astype(np.float32)
-    dist = np.linalg.norm((lab - bg) * np.float32([0.6, 1.0, 1.0]), axis=-1)
+    dist = np.linalg.norm((lab - bg) * LAB_WEIGHTS, axis=-1)
     d8 = np.clip(dist * 4, 0, 255).astype(np.uint8)
     otsu, _ = cv2.threshold(d8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     thr = max(min_contrast, otsu / 4.0)
     fg = dist > thr
+    gains = (grey_shadow_min_gain, SHADOW_GAINS[1]) if is_grey(small) else SHADOW_GAINS
     if shadow_residual > 0:
-        gains = (grey_shadow_min_gain, SHADOW_GAINS[1]) if is_grey(small) else SHADOW_GAINS
         fg &= ~shadow_like(small, cv2.cvtColor(bg8, cv2.COLOR_LAB2RGB), shadow_residual, gains)
     fg = fg.astype(np.uint8) * 255
     min_area = max(4, int(min_area_px * scale * scale))
@@ -171,7 +172,49 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
     fg = remove_thick(fg, max_cable_width_px * scale)
     fg = _clean(fg, min_area, min_elongation=6.0)
     mask = resize_mask(fg, (w, h))
-    return SegmentationResult(ok=True, mask=mask, method="classical", elapsed_ms=(time.perf_counter() - t0) * 1e3)
+    fine = _borders_at_full_resolution(rgb, mask, bg8, thr, shadow_residual, gains) if scale < 1.0 else None
+    return SegmentationResult(ok=True, mask=mask, method="classical", fine_mask=fine,
+                              elapsed_ms=(time.perf_counter() - t0) * 1e3)
+
+
+def _borders_at_full_resolution(rgb: np.ndarray, mask: np.ndarray, background_lab: np.ndarray, threshold: float,
+                                shadow_residual: float, gains: tuple[float, float]) -> np.ndarray:
+    """The classical mask's borders drawn again at the image's own resolution.
+
+    The foreground is found on a copy at most 320 px wide, where a 3 px wire is 1.5 px wide: enlarged back, its
+    borders are a coarse px off on either side (the MuJoCo cell's wires came out 25 % too wide). Here each px
+    within 2 px of the enlarged mask is tested again, at full resolution, by the same rule (Lab distance from
+    the background above `threshold`, not shadow-like); the background itself, which varies slowly, is the
+    small copy's, enlarged. What is foreground is still decided by the small copy (components, widths, blobs):
+    only px beside it can join, so no new component appears. (Read by the instance stage, these thinner and
+    more ragged bands broke faint cables into pieces: the dev photos' count accuracy fell 0.550 → 0.433.)
+    """
+    h, w = mask.shape
+    found = cv2.findNonZero(cv2.dilate(mask, np.ones((5, 5), np.uint8)))
+    if found is None:
+        return mask
+    xs, ys = found.reshape(-1, 2).T
+    n = len(xs)
+    # The background at those px: the small copy's, read bilinearly there (pixel centres: x + 0.5 = (x' + 0.5)·w/w'),
+    # in rows of 4096 (remap's limit is 32767 a side).
+    rows = -(-n // 4096)
+    sh, sw = background_lab.shape[:2]
+    map_x = np.zeros(rows * 4096, np.float32)
+    map_y = np.zeros(rows * 4096, np.float32)
+    map_x[:n] = (xs + 0.5) * (sw / w) - 0.5
+    map_y[:n] = (ys + 0.5) * (sh / h) - 0.5
+    bg_lab = cv2.remap(background_lab, map_x.reshape(rows, 4096), map_y.reshape(rows, 4096), cv2.INTER_LINEAR,
+                       borderMode=cv2.BORDER_REPLICATE).reshape(1, -1, 3)[:, :n]  # 1×N×3
+    flat = ys.astype(np.int64) * w + xs
+    px = np.ascontiguousarray(rgb).reshape(-1, 3).take(flat, axis=0)[None]
+    diff = (cv2.cvtColor(px, cv2.COLOR_RGB2LAB).astype(np.float32) - bg_lab) * LAB_WEIGHTS
+    keep = np.einsum("ijk,ijk->j", diff, diff) > np.float32(threshold) ** 2
+    if shadow_residual > 0 and keep.any():
+        k = np.flatnonzero(keep)
+        keep[k] = ~shadow_like(px[:, k], cv2.cvtColor(bg_lab[:, k], cv2.COLOR_LAB2RGB), shadow_residual, gains)[0]
+    out = np.zeros(h * w, np.uint8)
+    out[flat[keep]] = 255
+    return out.reshape(h, w)
 
 
 class LearnedSegmenter:

@@ -22,7 +22,12 @@ REFERENCE_CABLE_WIDTH_PX = 10.0
 
 @dataclass
 class SegmentationResult:
-    """Binary cable mask. mask: H×W uint8 in {0, 255} at the input image's size (None when not ok)."""
+    """Binary cable mask. mask: H×W uint8 in {0, 255} at the input image's size (None when not ok).
+
+    fine_mask: the same foreground with its borders traced at the image's own resolution, where the segmenter
+    found it on a smaller copy (classical; None otherwise). `perceive_dlo` reports it; the instance stage reads
+    `mask`, whose smoother band keeps a thin or faint cable in one piece.
+    """
 
     ok: bool
     mask: np.ndarray | None = None
@@ -30,6 +35,7 @@ class SegmentationResult:
     method: str = ""
     elapsed_ms: float = 0.0
     probability: np.ndarray | None = None  # H×W float32 in [0, 1], learned segmenter only
+    fine_mask: np.ndarray | None = None
 
     @classmethod
     def failure(cls, reason: str, method: str = "", elapsed_ms: float = 0.0) -> "SegmentationResult":

@@ -37,3 +37,20 @@ def thick_scene(width: int = 36) -> tuple[np.ndarray, list[np.ndarray]]:
         cv2.polylines(rgb, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], False, colour, width, cv2.LINE_AA)
         curves.append(pts)
     return rgb, curves
+
+
+def thin_wire_scene(width_px: float = 3.0, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A blue wire `width_px` wide across a pale 640×480 board (an S, its centre between pixel rows), drawn 4×
+    finer and area-averaged so that each px holds the wire's exact share: (rgb, truth mask — the px more than
+    half covered —, the centreline N×2 in px)."""
+    rng = np.random.default_rng(seed)
+    board = np.full((480, 640, 3), (225, 225, 218), np.float32) + rng.normal(0, 2, (480, 640, 3))
+    t = np.linspace(0, 1, 400)
+    line = np.stack([60 + 520 * t, 240.3 + 120 * np.sin(2 * np.pi * t)], axis=1)
+    fine = np.zeros((480 * 4, 640 * 4), np.uint8)
+    # px centre x in the 640-px image sits at 4x + 1.5 in the 4× one; 4 bits of sub-pixel position
+    cv2.polylines(fine, [np.round((line * 4 + 1.5) * 16).astype(np.int32).reshape(-1, 1, 2)], False, 255,
+                  int(round(width_px * 4)), cv2.LINE_8, 4)
+    share = cv2.resize(fine, (640, 480), interpolation=cv2.INTER_AREA).astype(np.float32)[..., None] / 255
+    rgb = np.clip(board * (1 - share) + np.float32([40, 60, 200]) * share, 0, 255).astype(np.uint8)
+    return rgb, share[..., 0] > 0.5, line

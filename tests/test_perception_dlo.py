@@ -8,8 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
+from perception.curves import point_to_polyline
 from perception.dlo import DloParams, extract_instances
-from photos import table_curves, table_scene, thick_scene
+from photos import table_curves, table_scene, thick_scene, thin_wire_scene
 
 
 def _curve(kind: str, n: int = 400) -> np.ndarray:
@@ -404,6 +405,32 @@ def test_perceive_dlo_reports_the_mask_of_the_accepted_cables():
     assert res.mask[:10].sum() == 0 and (res.mask > 0).sum() > 0.8 * 9 * 560
 
 
+def test_perceive_dlo_reports_the_fine_mask_and_centres_on_it():
+    # The classical segmenter's fine mask (borders at the photo's resolution) is the mask reported, and the
+    # centreline is centred between its edges; the cable itself is found on the coarser mask.
+    from perception.dlo import perceive_dlo, support_mask
+    from perception.segment import segment_classical
+
+    rgb, truth, line = thin_wire_scene(3.0)
+    seg = segment_classical(rgb)
+    res = perceive_dlo(rgb, method="classical")
+    assert res.ok and len(res.instances) == 1
+    assert np.array_equal(res.mask, seg.fine_mask & support_mask(res.instances, truth.shape))
+    errors = []
+    for fine in (None, seg.fine_mask):
+        r = extract_instances(seg.mask, rgb, fine_mask=fine)
+        d, beyond = point_to_polyline(r.instances[0].points, line)
+        errors.append(float(d[~beyond].mean()))
+    assert errors[1] < 0.08 and errors[1] < errors[0]  # measured: 0.05 against 0.12 px
+    assert np.allclose(res.instances[0].points, r.instances[0].points)
+
+
+def test_a_fine_mask_of_another_size_is_a_failure_with_a_reason():
+    m = _draw([_curve("s")], width=8)
+    res = extract_instances(m, fine_mask=m[::2, ::2])
+    assert not res.ok and "fine mask" in res.reason and "320×240" in res.reason
+
+
 def test_centreline_is_centred_between_the_mask_edges_to_a_fraction_of_a_pixel():
     """A band whose centre lies between pixel rows/columns: the skeleton sits on the grid, the re-centred spline
     on the band's true centre (what multi-view 3D and the tip corrections need)."""
@@ -495,7 +522,7 @@ def test_batched_spline_fit_equals_the_fit_of_each_path(knot_px):
 def test_the_spline_stays_on_its_points_whatever_the_knot_spacing(knot_px):
     # Points 2.5–3 px apart (a walked end, or a path of a small image, whose knots are scaled down to 3 px):
     # with a knot for every point the least-squares system is near singular, and it once put points 10⁵ px away.
-    from perception.curves import fit_spline, fit_splines, point_to_polyline
+    from perception.curves import fit_spline, fit_splines
 
     rng = np.random.default_rng(5)
     t = np.cumsum(rng.uniform(2.5, 3.1, 51))

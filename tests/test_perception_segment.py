@@ -9,7 +9,7 @@ import pytest
 from models.synth import sample_for_index
 from models.unet import CableUNet
 from perception.segment import LearnedSegmenter, check_image, is_grey, segment, segment_classical
-from photos import thick_scene
+from photos import thick_scene, thin_wire_scene
 
 
 def _scene(bg=(235, 235, 230), colour=(200, 40, 30), width=9):
@@ -208,6 +208,19 @@ def test_hysteresis_keeps_a_faint_stretch_of_a_cable_and_drops_a_faint_line_on_i
     assert n_hys - 1 == 1  # one cable
     assert hysteresis.mask[122, 320] == 255  # the pale stretch (row 61, column 160 at the working scale)
     assert not hysteresis.mask[290:320].any()  # the faint line alone is not foreground
+
+
+def test_the_classical_segmenter_draws_a_thin_wires_borders_at_the_photos_resolution():
+    # A 3 px wire is 1.5 px wide on the half-size copy the classical segmenter reads; enlarged back, its mask is a
+    # coarse px too wide or off on either side. fine_mask tests the px beside that mask again at full size.
+    rgb, truth, _ = thin_wire_scene(3.0)
+    res = segment_classical(rgb)
+    near = cv2.dilate(res.mask, np.ones((5, 5), np.uint8)) > 0
+    assert res.fine_mask.shape == truth.shape and not (res.fine_mask.astype(bool) & ~near).any()
+    coarse, fine = _iou(res.mask, truth), _iou(res.fine_mask, truth)
+    assert fine > 0.85 and fine > coarse + 0.1  # measured: 0.91 against 0.74
+    small = cv2.resize(rgb, (320, 240), interpolation=cv2.INTER_AREA)  # read at its own size: nothing to redraw
+    assert segment_classical(small).fine_mask is None
 
 
 def test_the_classical_segmenter_sees_the_same_view_at_any_resolution():

@@ -33,15 +33,18 @@ def _errors(cell):
 def test_scan_finds_the_wire_and_its_tip(cell):
     rec = scan(cell)
     rms, tip, ang = _errors(cell)
-    # measured on this cell: 0.46 mm RMS, tip 2.3 mm, tangent 0.3° (12 other worlds: bench --part scan)
+    # measured on this cell: 0.38 mm RMS, tip 1.4 mm, tangent 0.9° (12 other worlds: bench --part scan)
     assert rms < 0.001 and tip < 0.004 and ang < 2.0
     assert rec.measurements["views_found"] == 3
     assert 0.15 < rec.measurements["length_m"] < 0.45
     assert any(kind == "overlay" for kind, _ in rec.artifacts)
 
 
-def test_centring_each_view_on_the_photo_is_what_brings_the_shape_under_a_millimetre(cell):
-    """The same scan with the views' cables centred on the mask only: 1.2 mm RMS and 3.9° on this cell."""
+def test_centring_each_view_on_the_photo_sharpens_the_tangent_where_grasp_takes_the_wire(cell):
+    """The same scan with the views' cables centred on the mask only: 0.32 mm RMS but 2.2° on this cell, against
+    0.38 mm and 0.9° centred on the photo. (Before the classical mask's borders were drawn at the photo's
+    resolution, the mask alone gave 1.2 mm and 3.9°: then the photo's centring was what brought the shape under
+    a millimetre.)"""
     scan(cell)
     rms, _, ang = _errors(cell)
     other = open_cell()
@@ -50,7 +53,8 @@ def test_centring_each_view_on_the_photo_is_what_brings_the_shape_under_a_millim
         rms_mask, _, ang_mask = _errors(other)
     finally:
         other.close()
-    assert rms_mask > 0.001 and rms < 0.6 * rms_mask and ang < 0.5 * ang_mask
+    assert rms < 0.001 and rms_mask < 0.001
+    assert ang_mask > 1.5 and ang < 0.5 * ang_mask
 
 
 def test_a_colour_not_in_the_warehouse_is_cable_not_found(cell):
