@@ -189,6 +189,7 @@ def bench_real(segmenters, limit=None):
     tallies = _score_segmenters(table, segmenters, frames, "real")
     table.add_row(*_instances_on_truth(frames).row("ground-truth mask"))
     console.print(table)
+    console.print(_annotation_against_itself(items))
     # Where the count is lost: predictions on no annotated cable, and how many of them end at the frame (where
     # the annotation leaves out many short cable ends). A diagnostic, not a figure to hold against the aim.
     strays = Table(title="count acc, where it is lost (strays: instances on no annotated cable)")
@@ -217,6 +218,26 @@ def bench_real(segmenters, limit=None):
     for label, e in errs.items():
         centred.add_row(label, str(len(e)), f"{np.mean(e):.3f}", f"{np.median(e):.3f}")
     console.print(centred)
+
+
+def _annotation_against_itself(items, widths=range(2, 11)) -> str:
+    """What the IoU aim stands against: the annotation's own centrelines drawn as strokes of each width, scored
+    against its own masks (pooled IoU); the best width's figure is the most any mask drawn along those
+    centrelines reaches."""
+    ious = {}
+    for w in widths:
+        inter = union = 0
+        for _, _, gt, lines in items:
+            drawn = np.zeros_like(gt)
+            for ln in lines:  # 4 bits of sub-pixel position
+                poly = np.round(ln * 16).astype(np.int32).reshape(-1, 1, 2)
+                cv2.polylines(drawn, [poly], False, 255, w, cv2.LINE_8, 4)
+            i, u = mask_iou(drawn, gt)
+            inter, union = inter + i, union + u
+        ious[w] = inter / union
+    best = max(ious, key=ious.get)
+    return (f"the annotation against itself: its centrelines drawn as {best} px strokes reach IoU {ious[best]:.3f} "
+            f"against its masks (the best of {min(widths)}–{max(widths)} px)")
 
 
 def bench_resolution(segmenters, factors=(0.25, 0.5, 1.0, 2.0, 3.0), limit=None):
