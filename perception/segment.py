@@ -109,10 +109,11 @@ def shadow_like(rgb: np.ndarray, background: np.ndarray, max_residual: float,
     """
     p = rgb.astype(np.float32)
     b = background.astype(np.float32) + 1.0
-    bb = (b * b).sum(axis=-1)
-    k = (p * b).sum(axis=-1) / bb
-    residual = np.sqrt(((p - k[..., None] * b) ** 2).sum(axis=-1) / bb)
-    return (k >= gain_range[0]) & (k <= gain_range[1]) & (residual < max_residual)
+    dot = functools.partial(np.einsum, "...k,...k->...")  # over the colour axis: 3-4× numpy's sum(axis=-1)
+    bb = dot(b, b)
+    k = dot(p, b) / bb
+    r = p - k[..., None] * b
+    return (k >= gain_range[0]) & (k <= gain_range[1]) & (dot(r, r) < np.float32(max_residual) ** 2 * bb)
 
 
 def is_grey(rgb: np.ndarray, max_spread: int = 3, max_share: float = 0.01) -> bool:
@@ -201,8 +202,8 @@ def _borders_at_full_resolution(rgb: np.ndarray, mask: np.ndarray, background_la
     sh, sw = background_lab.shape[:2]
     map_x = np.zeros(rows * 4096, np.float32)
     map_y = np.zeros(rows * 4096, np.float32)
-    map_x[:n] = (xs + 0.5) * (sw / w) - 0.5
-    map_y[:n] = (ys + 0.5) * (sh / h) - 0.5
+    map_x[:n] = (xs.astype(np.float32) + np.float32(0.5)) * np.float32(sw / w) - np.float32(0.5)
+    map_y[:n] = (ys.astype(np.float32) + np.float32(0.5)) * np.float32(sh / h) - np.float32(0.5)
     bg_lab = cv2.remap(background_lab, map_x.reshape(rows, 4096), map_y.reshape(rows, 4096), cv2.INTER_LINEAR,
                        borderMode=cv2.BORDER_REPLICATE).reshape(1, -1, 3)[:, :n]  # 1×N×3
     flat = ys.astype(np.int64) * w + xs
@@ -211,7 +212,8 @@ def _borders_at_full_resolution(rgb: np.ndarray, mask: np.ndarray, background_la
     keep = np.einsum("ijk,ijk->j", diff, diff) > np.float32(threshold) ** 2
     if shadow_residual > 0 and keep.any():
         k = np.flatnonzero(keep)
-        keep[k] = ~shadow_like(px[:, k], cv2.cvtColor(bg_lab[:, k], cv2.COLOR_LAB2RGB), shadow_residual, gains)[0]
+        pk, bk = px[0].take(k, axis=0)[None], bg_lab[0].take(k, axis=0)[None]  # (fancy indexing is 4× slower)
+        keep[k] = ~shadow_like(pk, cv2.cvtColor(bk, cv2.COLOR_LAB2RGB), shadow_residual, gains)[0]
     out = np.zeros(h * w, np.uint8)
     out[flat[keep]] = 255
     return out.reshape(h, w)
