@@ -766,6 +766,21 @@ def write_overlays(segmenter, out_dir, names=("00012.jpg", "00040.jpg", "00022.j
             path = out / f"perception_{Path(name).stem}_{seg_name}.png"
             cv2.imwrite(str(path), cv2.cvtColor(ov, cv2.COLOR_RGB2BGR))
             console.print(f"wrote {path} ({len(r.instances)} cables)")
+    path = out / "annotation_offset_00012.png"
+    cv2.imwrite(str(path), annotation_offset("00012.jpg", (slice(190, 250), slice(240, 360))))
+    console.print(f"wrote {path}")
+
+
+def annotation_offset(name, crop, zoom=5):
+    """A crop of a dev photo (top) and, below it, the classical pipeline's mask against the annotated one:
+    green both, red ours only, blue the annotation's only (BGR, enlarged `zoom`× without smoothing)."""
+    bgr = cv2.imread(str(DEV / name))
+    gt = cv2.imread(str(DEV / name.replace(".jpg", "_mask_all.png")), cv2.IMREAD_GRAYSCALE) > 0
+    ours = perceive_dlo(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), method="classical").mask > 0
+    both = bgr.copy()
+    both[ours & gt], both[ours & ~gt], both[~ours & gt] = (0, 200, 0), (0, 0, 255), (255, 0, 0)
+    panels = [cv2.resize(img[crop], None, fx=zoom, fy=zoom, interpolation=cv2.INTER_NEAREST) for img in (bgr, both)]
+    return np.concatenate(panels, axis=0)
 
 
 def main():

@@ -11,7 +11,9 @@ image (None, wrong shape or dtype, empty, constant colour such as all-white, NaN
   pixel is foreground when its colour (Lab) is far from that background; the threshold adapts to the image (Otsu
   on the distance, floored); pixels that are the background in shadow (a darker copy of its colour) are not
   cable; parts wider than any cable are cut away (`remove_thick`: a gripper or a connector
-  touching a cable), and of the rest thin elongated components survive, compact blobs and specks do not.
+  touching a cable), and of the rest thin elongated components survive, compact blobs and specks do not. All
+  this runs on a copy at most 320 px wide; the borders of what survives are then drawn again at the image's
+  own resolution (`fine_mask`, which `perception.dlo.perceive_dlo` reports and centres the cables on).
 
 Which one runs is chosen by name (`segment(rgb, method=…)`), e.g. from the cell config's perception section.
 """
