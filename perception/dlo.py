@@ -461,6 +461,36 @@ def centre_on_image(instance: CableInstance, rgb: np.ndarray, reach_px: float = 
     return CableInstance(points=out, radius_px=instance.radius_px, tck=tck, length_px=length)
 
 
+def trim_at_frame(instance: CableInstance, shape: tuple[int, int], trim_px: float, margin: float = 0.02,
+                  params: DloParams | None = None) -> CableInstance:
+    """The instance without its last `trim_px` px at each end that lies at the image frame (within `margin` × the
+    longer side of the border, as `loose_ends_per_px` counts them), the spline refitted.
+
+    Such an end is where the view stops, not where the cable does: its last px hold the mask's cut by the frame
+    and the instance stage's treatment of an end (re-grown along the tangent), not the cable's course. For 3D
+    from several views this matters: each view's frame cuts the cable at another point, and those last px
+    triangulated put the model's end off the wire (`scan_cable`: up to 17 mm on a MuJoCo cell). An instance
+    left shorter than 4 × `trim_px` is returned as it is.
+    """
+    p = params or DloParams()
+    h, w = shape[:2]
+    n = max(int(round(instance.length_px)) + 1, 2)
+    pts = instance.sample(np.linspace(0.0, 1.0, n))
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    at_frame = _near_border(pts[[0, -1]], w, h, margin * max(h, w))
+    if trim_px <= 0 or not at_frame.any() or s[-1] < 4 * trim_px:
+        return instance
+    keep = np.ones(len(pts), bool)
+    if at_frame[0]:
+        keep &= s >= trim_px
+    if at_frame[1]:
+        keep &= s <= s[-1] - trim_px
+    out, tck, length = fit_spline(pts[keep], p.spacing_px, p.knot_spacing_px)
+    if tck is None or len(out) < 2:
+        return instance
+    return CableInstance(points=out, radius_px=instance.radius_px, tck=tck, length_px=length)
+
+
 def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: DloParams | None = None,
                       fine_mask: np.ndarray | None = None) -> DloResult:
     """Cable instances of a binary mask (H×W bool, or uint8 0/255); `rgb` (H×W×3 uint8) helps at crossings.

@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from cell.errors import ConfigError
 from cell.geometry import pose_to_T, T_to_pose
-from perception.dlo import centre_on_image
+from perception.dlo import centre_on_image, trim_at_frame
 from perception.triangulate import View, project_points, triangulate_cable
 from skills import keys
 from skills._dlo import (CableModel, blackboard, instance_colour, orient_to_tip, perceive, pick_by_colour,
@@ -65,6 +65,9 @@ class ScanCable(Skill):
         centre_on_image: bool = Field(True, description="re-centre each view's cable on the photo, to a fraction "
                                                         "of a pixel, before triangulating (perception.dlo."
                                                         "centre_on_image)")
+        frame_trim_px: float = Field(8.0, ge=0, description="px cut off a view's cable where it ends at the image "
+                                                            "frame, before triangulating (perception.dlo."
+                                                            "trim_at_frame; 0 keeps them)")
 
     causes = ("cable_not_found", "shape_not_found")
 
@@ -107,6 +110,7 @@ class ScanCable(Skill):
             inst = res.instances[idx]
             if p.centre_on_image:
                 inst = centre_on_image(inst, frame.rgb)
+            inst = trim_at_frame(inst, frame.rgb.shape, p.frame_trim_px)
             views.append(View(instance=inst, K=frame.K, T_base_cam=frame.T_base_cam, dist=frame.dist))
             colours.append(instance_colour(inst, frame.rgb))
         self._save_overlay(first_image, views[:1])

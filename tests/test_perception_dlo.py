@@ -846,6 +846,24 @@ def test_centre_on_image_puts_a_wandering_centreline_on_the_cables_axis():
     assert float(np.sqrt(np.mean(_dist_to_curve(grey.points, truth) ** 2))) < 0.25  # measured 0.12 px
 
 
+def test_trim_at_frame_cuts_only_the_ends_that_lie_at_the_frame():
+    from perception.curves import fit_spline
+    from perception.dlo import trim_at_frame
+    from perception.types import CableInstance
+
+    t = np.linspace(0, 1, 300)
+    line = np.stack([100 + 400 * t, 479.0 - 300 * t], axis=1)  # from the bottom edge into the view
+    pts, tck, length = fit_spline(line, 4.0, 12.0)
+    inst = CableInstance(points=pts, radius_px=2.0, tck=tck, length_px=length)
+    out = trim_at_frame(inst, (480, 640), 8.0)
+    assert abs(out.length_px - (length - 8.0)) < 1.5
+    assert np.linalg.norm(out.points[0] - inst.points[0]) == pytest.approx(8.0, abs=1.5)  # the frame end
+    assert np.linalg.norm(out.points[-1] - inst.points[-1]) < 0.1  # the end inside the view stays
+    inside = CableInstance(points=pts - [0, 60], radius_px=2.0, tck=None, length_px=length)
+    assert trim_at_frame(inside, (480, 640), 8.0) is inside  # no end at the frame: as it is
+    assert trim_at_frame(inst, (480, 640), 0.0) is inst
+
+
 def test_centre_on_image_moves_a_point_by_at_most_its_reach():
     """Where the surround is lopsided (a shadow along one side) or there is no cable at all, the centreline
     moves by no more than `reach_px`."""

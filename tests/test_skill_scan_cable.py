@@ -33,7 +33,7 @@ def _errors(cell):
 def test_scan_finds_the_wire_and_its_tip(cell):
     rec = scan(cell)
     rms, tip, ang = _errors(cell)
-    # measured on this cell: 0.38 mm RMS, tip 1.4 mm, tangent 0.9° (12 other worlds: bench --part scan)
+    # measured on this cell: 0.36 mm RMS, tip 1.3 mm, tangent 0.9° (12 other worlds: bench --part scan)
     assert rms < 0.001 and tip < 0.004 and ang < 2.0
     assert rec.measurements["views_found"] == 3
     assert 0.15 < rec.measurements["length_m"] < 0.45
@@ -41,8 +41,8 @@ def test_scan_finds_the_wire_and_its_tip(cell):
 
 
 def test_centring_each_view_on_the_photo_sharpens_the_tangent_where_grasp_takes_the_wire(cell):
-    """The same scan with the views' cables centred on the mask only: 0.32 mm RMS but 2.2° on this cell, against
-    0.38 mm and 0.9° centred on the photo. (Before the classical mask's borders were drawn at the photo's
+    """The same scan with the views' cables centred on the mask only: 0.28 mm RMS but 2.1° on this cell, against
+    0.36 mm and 0.9° centred on the photo. (Before the classical mask's borders were drawn at the photo's
     resolution, the mask alone gave 1.2 mm and 3.9°: then the photo's centring was what brought the shape under
     a millimetre.)"""
     scan(cell)
