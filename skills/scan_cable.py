@@ -33,6 +33,8 @@ class ScanCable(Skill):
 
     The target is chosen by ``rule``: ``colour`` (the longest instance whose colour is nearest ``colour``) or
     ``nearest`` (the instance with an endpoint nearest to where ``expected_tip``, base-frame metres, projects).
+    Each view's cable is re-centred on the photo (``centre_on_image``) and cut by ``frame_trim_px`` where it ends
+    at the image frame (there the view stops, not the wire) before the views are triangulated.
     A shape shorter than ``min_length_m``, higher than ``max_height_m`` above the anchor frame (the table) or
     lower than ``max_depth_m`` below it is not believed.
     Measures the views that saw it (``views_found``), the visible length (``length_m``), the tip position and
