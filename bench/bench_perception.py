@@ -53,7 +53,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from models.synth import _background, _clutter, _degrade  # noqa: E402  (procedural backgrounds for renders)
 from perception.curves import point_to_polyline  # noqa: E402
-from perception.dlo import DloParams, _near_border, centre_on_image, extract_instances, perceive_dlo  # noqa: E402
+from perception.dlo import DloParams, at_frame, centre_on_image, extract_instances, perceive_dlo  # noqa: E402
 from perception.metrics import mask_iou, score_instances, visible_parts  # noqa: E402
 from perception.segment import LearnedSegmenter  # noqa: E402
 from perception.tip import gripper_camera_correction, grasped_instance, select_tip, side_camera_correction  # noqa: E402
@@ -101,11 +101,10 @@ class Tally:
         return [name, iou, miou, f"{np.mean(self.count_ok):.3f}", f"{f1:.3f}", err, str(self.failures)]
 
 
-def _ends_at_frame(lines, shape, share=0.02):
-    """How many of `lines` (px polylines) have an end within `share` of the image's longer side of its border
-    (the margin a loose end is measured against in perception.dlo)."""
-    h, w = shape[:2]
-    return sum(bool(_near_border(np.array([ln[0], ln[-1]], float), w, h, share * max(h, w)).any()) for ln in lines)
+def _ends_at_frame(lines, shape):
+    """How many of `lines` (px polylines) have an end at the image frame (`perception.dlo.at_frame`, the margin a
+    loose end is measured against)."""
+    return sum(bool(at_frame(np.array([ln[0], ln[-1]], float), shape).any()) for ln in lines)
 
 
 def _table(title):

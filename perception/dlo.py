@@ -461,10 +461,20 @@ def centre_on_image(instance: CableInstance, rgb: np.ndarray, reach_px: float = 
     return CableInstance(points=out, radius_px=instance.radius_px, tck=tck, length_px=length)
 
 
-def trim_at_frame(instance: CableInstance, shape: tuple[int, int], trim_px: float, margin: float = 0.02,
+FRAME_MARGIN = 0.02  # a cable end within this share of the image's longer side of its border is at the frame
+
+
+def at_frame(points: np.ndarray, shape: tuple[int, int], margin: float = FRAME_MARGIN) -> np.ndarray:
+    """Per point (N×2 px), whether it lies at the image frame: within `margin` × the longer side of the border.
+    A cable end there is where the view stops, not (or not only) where the cable does."""
+    h, w = shape[:2]
+    return _near_border(np.asarray(points, float), w, h, margin * max(h, w))
+
+
+def trim_at_frame(instance: CableInstance, shape: tuple[int, int], trim_px: float, margin: float = FRAME_MARGIN,
                   params: DloParams | None = None) -> CableInstance:
-    """The instance without its last `trim_px` px at each end that lies at the image frame (within `margin` × the
-    longer side of the border, as `loose_ends_per_px` counts them), the spline refitted.
+    """The instance without its last `trim_px` px at each end that lies at the image frame (`at_frame`), the
+    spline refitted.
 
     Such an end is where the view stops, not where the cable does: its last px hold the mask's cut by the frame
     and the instance stage's treatment of an end (re-grown along the tangent), not the cable's course. For 3D
@@ -472,18 +482,19 @@ def trim_at_frame(instance: CableInstance, shape: tuple[int, int], trim_px: floa
     triangulated put the model's end off the wire (`scan_cable`: up to 17 mm on a MuJoCo cell). An instance
     left shorter than 4 × `trim_px` is returned as it is.
     """
+    if trim_px <= 0:
+        return instance
     p = params or DloParams()
-    h, w = shape[:2]
     n = max(int(round(instance.length_px)) + 1, 2)
     pts = instance.sample(np.linspace(0.0, 1.0, n))
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
-    at_frame = _near_border(pts[[0, -1]], w, h, margin * max(h, w))
-    if trim_px <= 0 or not at_frame.any() or s[-1] < 4 * trim_px:
+    cut = at_frame(pts[[0, -1]], shape, margin)
+    if not cut.any() or s[-1] < 4 * trim_px:
         return instance
     keep = np.ones(len(pts), bool)
-    if at_frame[0]:
+    if cut[0]:
         keep &= s >= trim_px
-    if at_frame[1]:
+    if cut[1]:
         keep &= s <= s[-1] - trim_px
     out, tck, length = fit_spline(pts[keep], p.spacing_px, p.knot_spacing_px)
     if tck is None or len(out) < 2:
@@ -1470,19 +1481,17 @@ def _perceive_wide(rgb: np.ndarray, segmenter: Any, method: str, params: DloPara
     return res
 
 
-def loose_ends_per_px(instances: list[CableInstance], shape: tuple[int, int], margin: float = 0.02) -> float:
-    """Cable ends inside the view (farther than `margin` × the longer side from the frame) per px of cable.
+def loose_ends_per_px(instances: list[CableInstance], shape: tuple[int, int], margin: float = FRAME_MARGIN) -> float:
+    """Cable ends inside the view (not `at_frame`) per px of cable.
 
     inf for no cable. A whole cable in view has two such ends, one that leaves the frame one or none; every
     break of a cable into pieces adds two, and every piece of grain or clutter taken for a cable one or two.
     """
-    h, w = shape[:2]
-    m = margin * max(h, w)
     length = sum(i.length_px for i in instances)
     if not instances or length <= 0:
         return float("inf")
     ends = np.array([e for i in instances for e in (i.points[0], i.points[-1])], float)
-    return float((~_near_border(ends, w, h, m)).sum()) / length
+    return float((~at_frame(ends, shape, margin)).sum()) / length
 
 
 def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None,
