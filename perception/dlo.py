@@ -346,11 +346,14 @@ def _extend_to_mask_edges(p: np.ndarray, d: np.ndarray, m: np.ndarray, max_len: 
 
 
 def centre_on_mask(points: np.ndarray, tangents: np.ndarray, m: np.ndarray, radius: float | np.ndarray,
-                   step: float = 0.25, keep: np.ndarray | None = None) -> np.ndarray:
+                   step: float = 0.25, keep: np.ndarray | None = None,
+                   widths: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Points moved along their normals to the midpoint of the mask's two edges, to a fraction of a pixel.
 
     m: H×W mask, bool or float32 in [0, 1]. radius: the cable's radius (px), one for all points or one per
     point (several cables at once). keep: points that keep their place (default: the first and the last).
+    widths: also return, per point, the distance between the two edges (px; NaN where the point was not
+    centred) — a band k px wide measures k, where its distance transform reads (k + 1) / 2 at the middle.
 
     The edges are where the bilinearly interpolated mask crosses 0.5 on the normal line, within radius + 3 px;
     the skeleton, by contrast, lies on the pixel grid and leans toward the rounder side of a curved band. A
@@ -391,6 +394,8 @@ def centre_on_mask(points: np.ndarray, tangents: np.ndarray, m: np.ndarray, radi
         ok &= ~keep
     out = points.copy()
     out[ok] += (0.5 * (a + b))[ok, None] * nrm[ok]
+    if widths:
+        return out, np.where(ok, b - a, np.nan)
     return out
 
 
@@ -613,9 +618,10 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     if rgb is not None:
         polylines, walked = _follow_the_photo(polylines, rgb, m, dt_r, p, deadline)
     paths_r, walked = _trim_and_regrow(polylines, walked, m, dt_r, p, deadline)
+    edge_r: list[float | None] = [None] * len(paths_r)
     if p.subpixel:
-        paths_r = _centre_paths(paths_r, (m if fine is None else fine).astype(np.float32))
-    instances = _cable_instances(paths_r, walked, rgb, p, (h, w))
+        paths_r, edge_r = _centre_paths(paths_r, (m if fine is None else fine).astype(np.float32))
+    instances = _cable_instances(paths_r, walked, rgb, p, (h, w), edge_r)
     if not instances:
         return DloResult.failure("no cable in the image (no centreline longer than "
                                  f"{p.min_length_px:.0f} px)", mask=m255)
@@ -970,25 +976,32 @@ def _trim_and_regrow(polylines: list[np.ndarray], walked: list[float], m: np.nda
 
 
 def _cable_instances(paths_r: list[tuple[np.ndarray, float]], walked: list[float], rgb: np.ndarray | None,
-                     p: DloParams, shape: tuple[int, int]) -> list[CableInstance]:
+                     p: DloParams, shape: tuple[int, int], edge_r: list[float | None]) -> list[CableInstance]:
     """Stage 6's fit and filter: a spline each; what is too short, runs along the frame or (with an image)
-    differs from the surface on at most one side is dropped. Longest first."""
+    differs from the surface on at most one side is dropped. Longest first. Each instance reports its radius
+    between the mask's edges (`edge_r`) where it was measured there: the checks are set in radii of the
+    distance transform (half a px more on a pixel-exact band), and keep reading that one."""
     h, w = shape
-    instances = []
+    instances, reported = [], []
     fits = fit_splines([pts for pts, _ in paths_r], p.spacing_px, p.knot_spacing_px)
-    for (pts, r), (out, tck, length), wk in zip(paths_r, fits, walked):
+    for (pts, r), (out, tck, length), wk, er in zip(paths_r, fits, walked, edge_r):
         if length - wk < p.min_length_px or len(out) < 2:
             continue
         if _border_share(out, w, h, p.border_margin_px) > p.max_border_share:
             continue  # runs along the frame: an edge or vignetting, not a cable
         instances.append(CableInstance(points=out, radius_px=r, tck=tck, length_px=length))
+        reported.append(r if er is None else er)
     if rgb is not None and instances and (p.min_contrast_support > 0 or p.seam_max_alike > 0):
         # Differs from the surface on at most one side: an edge, a seam or a shadow, not a cable. Either check
         # can be off on its own (its parameter 0).
         support, alike = contrast_support(instances, rgb, p.min_contrast)
-        instances = [inst for inst, sup, same in zip(instances, support, alike) if sup >= p.min_contrast_support
-                     and not (same < p.seam_max_alike and inst.length_px >= p.seam_min_length_px
-                              and _straightness_px(inst.points) < p.seam_max_rms_px)]
+        kept = [k for k, (inst, sup, same) in enumerate(zip(instances, support, alike))
+                if sup >= p.min_contrast_support and not (same < p.seam_max_alike
+                                                          and inst.length_px >= p.seam_min_length_px
+                                                          and _straightness_px(inst.points) < p.seam_max_rms_px)]
+        instances, reported = [instances[k] for k in kept], [reported[k] for k in kept]
+    for inst, r in zip(instances, reported):
+        inst.radius_px = r
     instances.sort(key=lambda c: -c.length_px)
     return instances
 
@@ -1010,12 +1023,16 @@ def _border_share(points: np.ndarray, w: int, h: int, margin: float) -> float:
     return float(_near_border(points, w, h, margin).mean())
 
 
-def _centre_paths(paths_r: list[tuple[np.ndarray, float]], m: np.ndarray) -> list[tuple[np.ndarray, float]]:
+def _centre_paths(paths_r: list[tuple[np.ndarray, float]],
+                  m: np.ndarray) -> tuple[list[tuple[np.ndarray, float]], list[float | None]]:
     """Every path (points every 1 px, radius) re-centred between the mask's edges every 3 px (`centre_on_mask`),
-    all paths in one call; paths shorter than 8 px are left as they are."""
+    all paths in one call; paths shorter than 8 px are left as they are. Also, per path, half the median
+    distance between the edges where it was centred: its radius on `m` (None where fewer than 3 sections were
+    measured: a path bridged or walked on along the photo is measured where it lies on the mask)."""
     todo = [i for i, (pts, _) in enumerate(paths_r) if len(pts) >= 8]
+    edge_r: list[float | None] = [None] * len(paths_r)
     if not todo:
-        return paths_r
+        return paths_r, edge_r
     q, sizes = resample_polylines([paths_r[i][0] for i in todo], 3.0)
     bounds = np.cumsum(sizes)
     first = np.repeat(bounds - sizes, sizes)
@@ -1026,9 +1043,12 @@ def _centre_paths(paths_r: list[tuple[np.ndarray, float]], m: np.ndarray) -> lis
     keep = np.zeros(len(q), bool)
     keep[bounds - 1] = True  # each path's two ends keep their place
     keep[bounds - sizes] = True
-    centred = np.split(centre_on_mask(q, t, m, rs, keep=keep), bounds[:-1])
+    centred, width = centre_on_mask(q, t, m, rs, keep=keep, widths=True)
     out = list(paths_r)
-    for i, q in zip(todo, centred):
+    for i, q, wd in zip(todo, np.split(centred, bounds[:-1]), np.split(width, bounds[:-1])):
+        wd = wd[np.isfinite(wd)]
+        if len(wd) >= 3:
+            edge_r[i] = 0.5 * float(np.median(wd))
         # An end point keeps its place along the cable (where the mask ends) but not its sideways offset, which
         # is the skeleton's: it moves onto the line of the centred points next to it (else the spline's last
         # knot interval bends toward it).
@@ -1040,7 +1060,7 @@ def _centre_paths(paths_r: list[tuple[np.ndarray, float]], m: np.ndarray) -> lis
                 base = inner[0] if e == 0 else inner[-1]
                 q[e] = base + float((q[e] - base) @ t) * t
         out[i] = (q, paths_r[i][1])
-    return out
+    return out, edge_r
 
 
 def contrast_support(instances: list[CableInstance], rgb: np.ndarray, min_contrast: float,

@@ -232,7 +232,7 @@ def test_an_end_the_segmenter_lost_is_followed_on_the_photo_as_far_as_the_cable_
     res = extract_instances(middle, rgb)
     assert res.ok and len(res.instances) == 1
     inst = res.instances[0]
-    assert inst.radius_px == pytest.approx(extract_instances(middle).instances[0].radius_px)
+    assert inst.radius_px == pytest.approx(extract_instances(middle).instances[0].radius_px, abs=0.1)
     assert inst.length_px > 300 and _dist_to_curve(inst.points, curve).max() < 3.0
 
 
@@ -423,6 +423,33 @@ def test_perceive_dlo_reports_the_fine_mask_and_centres_on_it():
         errors.append(float(d[~beyond].mean()))
     assert errors[1] < 0.08 and errors[1] < errors[0]  # measured: 0.05 against 0.12 px
     assert np.allclose(res.instances[0].points, r.instances[0].points)
+
+
+@pytest.mark.parametrize("angle", [0.0, 30.0, 45.0])
+@pytest.mark.parametrize("width", [3, 4, 7])
+def test_the_radius_is_half_the_width_between_the_masks_edges(width, angle):
+    # A straight band `width` px wide (drawn 8× finer, so its edges fall between px): the radius is read between
+    # its two edges, not off the distance transform, which reads (width + 1) / 2 at the middle of an odd band.
+    fine = np.zeros((480 * 8, 640 * 8), np.uint8)
+    d = np.array([np.cos(np.radians(angle)), np.sin(np.radians(angle))])
+    a, b = ([320.0, 240.3] + s * 200 * d for s in (-1, 1))
+    cv2.line(fine, tuple(np.round((a * 8 + 3.5) * 16).astype(int)), tuple(np.round((b * 8 + 3.5) * 16).astype(int)),
+             255, width * 8, cv2.LINE_8, 4)
+    m = cv2.resize(fine, (640, 480), interpolation=cv2.INTER_AREA) > 127
+    res = extract_instances(m)
+    assert res.ok and len(res.instances) == 1
+    assert res.instances[0].radius_px == pytest.approx(width / 2, abs=0.15)  # measured: within 0.14 px
+
+
+def test_perceive_dlo_reads_a_thin_wires_radius_on_the_fine_mask():
+    # The sim cell's 3 px wire: its radius between the fine mask's edges (the coarse mask's distance transform
+    # gave 2.0 for the true 1.5).
+    from perception.dlo import perceive_dlo
+
+    rgb, _, _ = thin_wire_scene(3.0)
+    res = perceive_dlo(rgb, method="classical")
+    assert res.ok and len(res.instances) == 1
+    assert res.instances[0].radius_px == pytest.approx(1.5, abs=0.35)  # measured: 1.80
 
 
 def test_a_fine_mask_of_another_size_is_a_failure_with_a_reason():
