@@ -14,7 +14,7 @@ Parts:
 - perturbed: the real photos darker, overexposed, under gamma, a colour cast, uneven light, noise and defocus.
 - orientation: the real photos turned to portrait and mirrored, their annotation with them.
 - sim: frames of the MuJoCo cell (held-out seeds) with ground-truth masks and the stretches of the wire each camera
-  sees: the same figures.
+  sees: the same figures; and the classical instances' radius against the wire's projected one.
 - procedural: 60 held-out procedural scenes (textured, cluttered backgrounds; models.synth) at 640×480: the same,
   against each cable's visible stretches (`visible_parts`), and the instance stage alone on the exact masks.
 - thick: cables wider than the segmenters are made for (procedural scenes of 20–40 px cables, the dev photos'
@@ -329,6 +329,7 @@ def bench_sim(segmenters, n_cells=8):
 
     cfg = load_cell_config(str(ROOT / "recipes" / "cells" / "sim.yaml"))
     frames = []
+    wires = []  # per frame, (the wire's projected centreline px, its projected radius px there)
     rng = np.random.default_rng(2024)
     for k in track(range(n_cells), description="sim frames", console=console):
         cell = open_sim_cell(cfg, seed=7_000_000 + k)  # seeds disjoint from training (seed·100003 + k)
@@ -336,20 +337,66 @@ def bench_sim(segmenters, n_cells=8):
             for cam, f in dataset_views(cell, rng):
                 masks = cell.truth.masks(cam)
                 gt = np.zeros(f.rgb.shape[:2], np.uint8)
-                lines = []
+                lines, seen = [], []
                 for key, m in masks.items():
                     if key.startswith("cable") and m.sum() >= 50:
                         gt |= (m > 0).astype(np.uint8) * 255
                         # the stretches of the wire this camera sees (not behind the gripper, not out of view)
-                        px = project_points(cell.truth.centreline(key), f.K, f.T_base_cam)
+                        pts = cell.truth.centreline(key)
+                        px = project_points(pts, f.K, f.T_base_cam)
                         lines += visible_parts(px, m, DloParams().min_length_px)
+                        dense = _resample_3d(pts, 0.0002)
+                        depth = (dense - f.T_base_cam[:3, 3]) @ f.T_base_cam[:3, 2]
+                        seen.append((project_points(dense, f.K, f.T_base_cam),
+                                     f.K[0, 0] * 0.5 * cell.truth.sampled["cable_diameter"] / depth))
                 frames.append((cam, f.rgb, gt, lines))
+                wires.append(seen)
         finally:
             for close in cell.closers:
                 close()
     table = _table(f"sim renders: {len(frames)} frames from {n_cells} randomised cells (640×480)")
     _score_segmenters(table, segmenters, [(rgb, gt, lines) for _, rgb, gt, lines in frames], "sim")
     console.print(table)
+    _radius_table([rgb for _, rgb, _, _ in frames], wires)
+
+
+def _resample_3d(points, step):
+    """A 3D polyline (N×3) resampled every `step` along its arc length."""
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+    t = np.linspace(0.0, s[-1], max(2, int(np.ceil(s[-1] / step)) + 1))
+    return np.stack([np.interp(t, s, points[:, k]) for k in range(3)], axis=1)
+
+
+def _radius_table(images, wires):
+    """The classical pipeline's radius against the wire's projected one (its diameter × focal length / depth,
+    at the true centreline points within 3 px of each instance), per instance on a wire: as reported (between
+    the fine mask's edges) and the distance transform's (the same stage without the sub-pixel centring)."""
+    from scipy.spatial import cKDTree
+
+    from perception.segment import segment_classical
+
+    rows = {"as reported (between the mask's edges)": DloParams(),
+            "distance transform (no sub-pixel centring)": DloParams(subpixel=False)}
+    errors = {k: [] for k in rows}
+    truths = []
+    for rgb, seen in zip(images, wires):
+        seg = segment_classical(rgb)
+        for label, params in rows.items():
+            res = extract_instances(seg.mask, rgb, params, seg.fine_mask)
+            for inst in res.instances if res.ok else []:
+                for px, r_true in seen:
+                    d, j = cKDTree(px).query(inst.points)
+                    if np.mean(d <= 3.0) >= 0.7:
+                        errors[label].append(inst.radius_px - float(np.median(r_true[j[d <= 3.0]])))
+                        if label == next(iter(rows)):
+                            truths.append(float(np.median(r_true[j[d <= 3.0]])))
+    t = Table(title=f"radius of the sim wire (classical masks; {len(truths)} instances, true radius "
+                    f"{np.min(truths):.2f}–{np.max(truths):.2f} px)")
+    for c in ("radius", "mean error px", "mean |error| px", "instances"):
+        t.add_column(c)
+    for label, e in errors.items():
+        t.add_row(label, f"{np.mean(e):+.2f}", f"{np.mean(np.abs(e)):.2f}", str(len(e)))
+    console.print(t)
 
 
 def bench_procedural(segmenters, n=60, seed=9_000_001):

@@ -22,8 +22,9 @@ The method is our own mix of the skeleton-graph family summarised in notes/dlo_m
    where the photo shows a cable between them, and each end walks on along what the photo still shows past
    the mask (a stretch the segmenter lost); each end is extended along its tangent to where the mask ends
    (the skeleton stops about one radius short of the real tip);
-6. each path re-centred between the mask's two edges every 3 px (`centre_on_mask`, sub-pixel), then a cubic
-   least-squares B-spline (knots every `knot_spacing_px` ≈ 12 px; `perception.curves`) per path,
+6. each path re-centred between the mask's two edges every 3 px (`centre_on_mask`, sub-pixel; the radius
+   reported is half the median distance between them), then a cubic least-squares B-spline (knots every
+   `knot_spacing_px` ≈ 12 px; `perception.curves`) per path,
    parameterised by arc-length fraction; points resampled every `spacing_px` along it; paths that are not
    cables are dropped (too short, along the frame, no contrast with the surface on both sides).
 

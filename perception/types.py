@@ -47,7 +47,9 @@ class CableInstance:
     """One cable seen in one image.
 
     points: N×2 float px, ordered from endpoints[0] to endpoints[1] along the cable, sampled from the B-spline
-    about every `spacing_px`. radius_px: median half-width (distance transform on the centreline).
+    about every `spacing_px`. radius_px: half the median width between the mask's two edges across the
+    centreline (`perception.dlo.centre_on_mask`; the distance transform's median where too little of it was
+    measured).
     tck / u: the scipy `splprep` B-spline (x(u), y(u)), u ∈ [0, 1] proportional to arc length.
     """
 
