@@ -29,6 +29,11 @@ import numpy as np
 
 from perception.types import REFERENCE_SIDE_PX, SegmentationResult
 
+# OpenCV builds its 8-bit Lab tables on the first RGB→Lab conversion of a process (≈ 50 ms, 20× a 640×480
+# photo's conversion): built here, once, so that the first image's elapsed_ms is its own processing, as the
+# network's loading is not counted in it either.
+cv2.cvtColor(np.zeros((1, 1, 3), np.uint8), cv2.COLOR_RGB2LAB)
+
 
 def check_image(rgb: Any) -> str | None:
     """None if `rgb` is a usable H×W×3 uint8 image, else a one-line reason."""
