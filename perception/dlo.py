@@ -1533,12 +1533,15 @@ def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | 
     res = extract_instances(seg.mask, rgb, params, seg.fine_mask)
     # The mask returned is the segmentation's foreground near the accepted cables: what the instance stage
     # rejected (specks, edges, frame artefacts) is not reported as cable. Its borders are the finest the
-    # segmenter drew (`fine_mask`); the share explained is of the mask the instance stage read.
+    # segmenter drew (`fine_mask`); the share explained is of the mask the instance stage read. The band's
+    # margin is 3 px of the reference view, as the instance stage reads a bigger mask at that size.
     explained = 0.0
     fine = seg.fine_mask if seg.fine_mask is not None else seg.mask
     if res.ok:
         foreground = np.count_nonzero(seg.mask)
-        support = support_mask(res.instances, seg.mask.shape)
+        ref = (params or DloParams()).reference_side_px
+        scale = max(1.0, max(seg.mask.shape) / ref) if ref > 0 else 1.0
+        support = support_mask(res.instances, seg.mask.shape, margin_px=3.0 * scale)
         explained = np.count_nonzero(seg.mask & support) / foreground if foreground else 0.0
         res.mask = fine & support
     else:

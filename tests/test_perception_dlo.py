@@ -452,6 +452,40 @@ def test_perceive_dlo_reads_a_thin_wires_radius_on_the_fine_mask():
     assert res.instances[0].radius_px == pytest.approx(1.5, abs=0.35)  # measured: 1.80
 
 
+def _tapered_cable_scene(k: int) -> np.ndarray:
+    """A blue cable 4 → 14 px wide along an S on a pale board, 640k × 480k px (its px sizes ×k)."""
+    img = np.full((480 * k, 640 * k, 3), (225, 222, 215), np.uint8)
+    t = np.linspace(0, 1, 400)
+    c = np.stack([60 + 520 * t, 240 + 120 * np.sin(2 * np.pi * t)], 1) * k
+    d = np.gradient(c, axis=0)
+    n = np.stack([-d[:, 1], d[:, 0]], 1) / np.linalg.norm(d, axis=1, keepdims=True)
+    w = (4 + 10 * t)[:, None] * k
+    poly = np.concatenate([c + n * w / 2, (c - n * w / 2)[::-1]])
+    cv2.fillPoly(img, [np.round(poly * 16).astype(np.int32).reshape(-1, 1, 2)], (40, 60, 170), cv2.LINE_AA, 4)
+    return img
+
+
+def test_auto_judges_a_big_photo_as_its_640_view():
+    # Auto keeps the classical result where its cables explain its foreground, read in a band a radius + 3 px
+    # of the reference view wide. A cable whose width varies (its radius is the median) is explained as well in
+    # a 1920×1440 photo as in the 640×480 one; with a margin of 3 px of the big photo's own px its wide end
+    # stuck out of the band (0.955 explained against 1.0, with the distance transform's radius), and the
+    # network ran.
+    from perception.dlo import perceive_dlo
+    from perception.types import SegmentationResult
+
+    calls = []
+
+    def network(rgb):
+        calls.append(rgb.shape)
+        return SegmentationResult(ok=True, mask=np.zeros(rgb.shape[:2], np.uint8), method="learned")
+
+    for k in (1, 3):
+        res = perceive_dlo(_tapered_cable_scene(k), segmenter=network, method="auto", auto_min_explained=0.99)
+        assert res.ok and res.segmenter == "classical" and len(res.instances) == 1
+    assert calls == []
+
+
 def test_a_fine_mask_of_another_size_is_a_failure_with_a_reason():
     m = _draw([_curve("s")], width=8)
     res = extract_instances(m, fine_mask=m[::2, ::2])
