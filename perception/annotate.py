@@ -7,7 +7,7 @@ import colorsys
 import cv2
 import numpy as np
 
-from perception.types import CableInstance
+from perception.types import REFERENCE_SIDE_PX, CableInstance
 
 
 def instance_colours(n: int) -> list[tuple[int, int, int]]:
@@ -20,19 +20,28 @@ def instance_colours(n: int) -> list[tuple[int, int, int]]:
 
 
 def draw_instances(rgb: np.ndarray, instances: list[CableInstance], mask: np.ndarray | None = None,
-                   thickness: int = 2) -> np.ndarray:
-    """RGB copy of `rgb` with the mask tinted (if given), each spline as a coloured line, endpoints as dots."""
+                   thickness: int | None = None) -> np.ndarray:
+    """RGB copy of `rgb` with the mask tinted (if given), each spline as a coloured line, endpoints as dots and
+    each cable's index beside its middle. The lines, dots and labels are sized for the image as a 640×480 view
+    shows them (`thickness` 2 px there, proportionally more in a bigger image), so that a 12-Mpx photo's
+    overlay reads like a VGA one's when it is viewed whole."""
     out = rgb.copy()
+    scale = max(1.0, max(out.shape[:2]) / REFERENCE_SIDE_PX)
+    th = int(thickness) if thickness is not None else max(2, int(round(2 * scale)))
+    halo, dot = th + max(2, int(round(2 * scale))), th + max(3, int(round(3 * scale)))
+    font, off = 0.5 * scale, int(round(4 * scale))
     if mask is not None and mask.shape[:2] == out.shape[:2]:
         fg = mask > 0
         out[fg] = (0.6 * out[fg] + 0.4 * np.array([255, 255, 255])).astype(np.uint8)
     for i, (inst, col) in enumerate(zip(instances, instance_colours(len(instances)))):
         pts = np.round(inst.sample(max(2, int(inst.length_px / 2))) * 16).astype(np.int32).reshape(-1, 1, 2)
-        cv2.polylines(out, [pts], False, (0, 0, 0), thickness + 2, cv2.LINE_AA, 4)
-        cv2.polylines(out, [pts], False, col, thickness, cv2.LINE_AA, 4)
+        cv2.polylines(out, [pts], False, (0, 0, 0), halo, cv2.LINE_AA, 4)
+        cv2.polylines(out, [pts], False, col, th, cv2.LINE_AA, 4)
         for e in inst.endpoints:
-            cv2.circle(out, (int(round(e[0])), int(round(e[1]))), thickness + 3, col, -1, cv2.LINE_AA)
+            cv2.circle(out, (int(round(e[0])), int(round(e[1]))), dot, col, -1, cv2.LINE_AA)
         x, y = inst.points[len(inst.points) // 2]
-        cv2.putText(out, str(i), (int(x) + 4, int(y) - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(out, str(i), (int(x) + 4, int(y) - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.5, col, 1, cv2.LINE_AA)
+        at = (int(x) + off, int(y) - off)
+        cv2.putText(out, str(i), at, cv2.FONT_HERSHEY_SIMPLEX, font, (0, 0, 0), max(3, int(round(3 * scale))),
+                    cv2.LINE_AA)
+        cv2.putText(out, str(i), at, cv2.FONT_HERSHEY_SIMPLEX, font, col, max(1, int(round(scale))), cv2.LINE_AA)
     return out

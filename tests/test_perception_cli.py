@@ -48,6 +48,25 @@ def test_perceive_dlo_writes_mask_and_json(tmp_path):
     assert printed[0]["instances"] == doc["instances"]
 
 
+def test_an_overlay_is_drawn_for_the_image_as_a_640_view_shows_it():
+    # The same cables drawn on a 640×480 image and on a 1920×1440 one: the big overlay, viewed at 640×480, has
+    # about as much drawn on it (the lines, dots and labels 3× as wide), not a third of it.
+    from perception.annotate import draw_instances
+    from perception.types import CableInstance
+
+    t = np.linspace(0, 1, 200)[:, None]
+    shares = []
+    for k in (1, 3):
+        rgb = np.full((480 * k, 640 * k, 3), 128, np.uint8)
+        inst = [CableInstance(points=np.hstack([60 + 520 * t, 120 + 240 * t ** 2]) * k, radius_px=3.0 * k,
+                              length_px=600.0 * k)]
+        diff = np.abs(draw_instances(rgb, inst).astype(int) - rgb).max(axis=2)
+        shares.append(float((diff > 64).mean()))  # at least half drawn (anti-aliased edges are a px either way)
+    # measured 0.81: an anti-aliased edge is a px wide at either size, a third of one in the big image viewed
+    # at 640×480; with the 640 view's sizes everywhere (the release before) 0.32
+    assert 0.7 < shares[1] / shares[0] < 1.25
+
+
 def test_perceive_dlo_with_the_learned_segmenter_and_a_blank_image(tmp_path):
     img = _photo(tmp_path / "a.png")
     blank = tmp_path / "blank.png"
