@@ -52,7 +52,7 @@ sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from models.synth import _background, _clutter, _degrade  # noqa: E402  (procedural backgrounds for renders)
-from perception.curves import point_to_polyline  # noqa: E402
+from perception.curves import point_to_polyline, resample_polyline  # noqa: E402
 from perception.dlo import DloParams, at_frame, centre_on_image, extract_instances, perceive_dlo  # noqa: E402
 from perception.metrics import mask_iou, score_instances, visible_parts  # noqa: E402
 from perception.segment import LearnedSegmenter  # noqa: E402
@@ -345,7 +345,7 @@ def bench_sim(segmenters, n_cells=8):
                         pts = cell.truth.centreline(key)
                         px = project_points(pts, f.K, f.T_base_cam)
                         lines += visible_parts(px, m, DloParams().min_length_px)
-                        dense = _resample_3d(pts, 0.0002)
+                        dense = resample_polyline(pts, 0.0002)
                         depth = (dense - f.T_base_cam[:3, 3]) @ f.T_base_cam[:3, 2]
                         seen.append((project_points(dense, f.K, f.T_base_cam),
                                      f.K[0, 0] * 0.5 * cell.truth.sampled["cable_diameter"] / depth))
@@ -358,13 +358,6 @@ def bench_sim(segmenters, n_cells=8):
     _score_segmenters(table, segmenters, [(rgb, gt, lines) for _, rgb, gt, lines in frames], "sim")
     console.print(table)
     _radius_table([rgb for _, rgb, _, _ in frames], wires)
-
-
-def _resample_3d(points, step):
-    """A 3D polyline (N×3) resampled every `step` along its arc length."""
-    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
-    t = np.linspace(0.0, s[-1], max(2, int(np.ceil(s[-1] / step)) + 1))
-    return np.stack([np.interp(t, s, points[:, k]) for k in range(3)], axis=1)
 
 
 def _radius_table(images, wires):

@@ -14,7 +14,8 @@ from scipy.linalg import solveh_banded
 
 
 def resample_polyline(points: np.ndarray, spacing: float = 1.0) -> np.ndarray:
-    """Polyline (N×2) resampled every `spacing` px of arc length (first and last points kept)."""
+    """Polyline (N×D: px, or a 3D curve in m) resampled every `spacing` of arc length (first and last points
+    kept)."""
     points = np.asarray(points, float)
     seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
@@ -22,7 +23,7 @@ def resample_polyline(points: np.ndarray, spacing: float = 1.0) -> np.ndarray:
         return points[:1]
     n = max(2, int(np.ceil(s[-1] / spacing)) + 1)
     t = np.linspace(0, s[-1], n)
-    return np.stack([np.interp(t, s, points[:, 0]), np.interp(t, s, points[:, 1])], axis=1)
+    return np.stack([np.interp(t, s, points[:, k]) for k in range(points.shape[1])], axis=1)
 
 
 def resample_polylines(lines: list[np.ndarray], spacing: float) -> tuple[np.ndarray, np.ndarray]:

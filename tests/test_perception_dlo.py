@@ -594,6 +594,19 @@ def test_the_spline_stays_on_its_points_whatever_the_knot_spacing(knot_px):
         assert length == pytest.approx(t[-1] - t[0], rel=0.05)
 
 
+def test_a_3d_curve_is_resampled_along_its_arc_length():
+    # The polyline resampling works in any dimension: a 3D helix (m) every 1 mm, its ends kept.
+    from perception.curves import resample_polyline
+
+    t = np.linspace(0, 4 * np.pi, 37)  # coarse vertices, 7 mm apart
+    helix = np.stack([0.02 * np.cos(t), 0.02 * np.sin(t), 0.005 * t], axis=1)
+    out = resample_polyline(helix, 0.001)
+    steps = np.linalg.norm(np.diff(out, axis=0), axis=1)
+    assert out.shape[1] == 3 and np.allclose(out[[0, -1]], helix[[0, -1]])
+    assert steps.max() <= 0.001 + 1e-12 and steps.min() > 0.0009
+    assert point_to_polyline(out[:, :2], helix[:, :2])[0].max() < 1e-9  # on the polyline (seen from above)
+
+
 @pytest.mark.parametrize("n_strokes", [0, 150])
 def test_a_small_photo_gives_its_cables_inside_its_frame(n_strokes):
     # 160×120: the stage's lengths scale down to a quarter, the knots to 3 px; its splines once left the frame.
