@@ -25,8 +25,8 @@ Parts:
 - tip: a grasped cable's stick-out rendered in the gripper camera (fixed depth) and the side camera (unknown
   scale): `select_tip` + both corrections of seed 001 §V; tip position error and direction error.
 - scan: the scan_cable skill on randomised simulated cells (the cell's own segmenter and cameras): the 3D
-  model's distance to the true centreline, its tip error and its tangent where grasp takes the wire, with the
-  views centred on the photo (the skill's default) and without.
+  model's distance to the true centreline, its tip error, its tangent where grasp takes the wire and the
+  wire's measured diameter, with the views centred on the photo (the skill's default) and without.
 - speed: per 640×480 photo, the instance + spline stage and the full pipeline with the learned segmenter.
 Simulator/render ground truth is used here only, never by perception itself.
 """
@@ -730,10 +730,10 @@ def bench_speed(segmenter, limit=30):
     console.print(t)
 
 
-def bench_scan(worlds=12, views=3, first_seed=100):
-    """scan_cable end to end on `worlds` randomised sim cells (seeds first_seed…): 3D model vs the true wire,
-    with each view's cable re-centred on the photo (the skill's default) and without (the mask's centring
-    alone), on the same cells."""
+def _scan_once(seed, params, overrides=None):
+    """scan_cable on the sim cell of `seed` (`overrides` deep-merged into its config): (its CableModel or None
+    when it failed, the true centreline, the true points 3.5 and 2.5 cm from the tip, its measured diameter mm
+    or None, the true diameter mm)."""
     import py_trees
     from py_trees.common import Status
 
@@ -743,8 +743,28 @@ def bench_scan(worlds=12, views=3, first_seed=100):
     from skills.base import _NullSink
     from skills.registry import get
 
+    py_trees.blackboard.Blackboard.storage.clear()
+    cell = open_sim_cell(load_cell_config("sim"), seed=seed, overrides=overrides)
+    try:
+        skill = get("scan_cable")(params)
+        skill.setup(cell=cell, sink=_NullSink())
+        skill.tick_once()
+        while skill.status == Status.RUNNING:
+            cell.clock.advance(1 / 50)
+            skill.tick_once()
+        model = py_trees.blackboard.Blackboard.storage[keys.CABLE] if skill.status == Status.SUCCESS else None
+        return (model, cell.truth.centreline(), cell.truth.point_from_tip(0.035), cell.truth.point_from_tip(0.025),
+                skill.record.measurements.get("diameter_mm"), cell.truth.sampled["cable_diameter"] * 1e3)
+    finally:
+        cell.close()
+
+
+def bench_scan(worlds=12, views=3, first_seed=100, diameters=(1.2, 1.6, 2.5, 3.2, 4.0)):
+    """scan_cable end to end on `worlds` randomised sim cells (seeds first_seed…): 3D model vs the true wire,
+    with each view's cable re-centred on the photo (the skill's default) and without (the mask's centring
+    alone), on the same cells; then the diameter it measures on wires of other `diameters` (mm)."""
     labels = ("median distance to the true wire, mm", "RMS distance to the true wire, mm", "tip error, mm",
-              "tangent 3 cm from the tip, °")
+              "tangent 3 cm from the tip, °", "diameter error (measured − true), mm")
     t = Table(title=f"scan_cable on {worlds} randomised sim cells ({views} views, seeds {first_seed}…): "
                     "mean / median / max")
     t.add_column("figure")
@@ -754,36 +774,36 @@ def bench_scan(worlds=12, views=3, first_seed=100):
     for centring in (True, False):
         rows, fails = [], 0
         for seed in track(range(first_seed, first_seed + worlds), description="scan", console=console):
-            py_trees.blackboard.Blackboard.storage.clear()
-            cell = open_sim_cell(load_cell_config("sim"), seed=seed)
-            try:
-                skill = get("scan_cable")({"views": views, "centre_on_image": centring})
-                skill.setup(cell=cell, sink=_NullSink())
-                skill.tick_once()
-                while skill.status == Status.RUNNING:
-                    cell.clock.advance(1 / 50)
-                    skill.tick_once()
-                if skill.status != Status.SUCCESS:
-                    fails += 1
-                    continue
-                model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
-                truth = cell.truth.centreline()
-                a, b = cell.truth.point_from_tip(0.035), cell.truth.point_from_tip(0.025)
-            finally:
-                cell.close()
+            model, truth, a, b, measured, true_mm = _scan_once(seed, {"views": views, "centre_on_image": centring})
+            if model is None:
+                fails += 1
+                continue
             # Distance to the true wire's polyline (its points lie several mm apart: the distance to the
             # nearest of them would measure their spacing).
             d = point_to_polyline(model.points, truth)[0]
             tan = (b - a) / np.linalg.norm(b - a)
             ang = np.degrees(np.arccos(min(1.0, float(model.tangent_at(0.03) @ tan))))
             rows.append((np.median(d) * 1e3, np.sqrt(np.mean(d**2)) * 1e3,
-                         np.linalg.norm(model.tip - truth[-1]) * 1e3, ang))
-        r = np.array(rows).reshape(-1, 4)
+                         np.linalg.norm(model.tip - truth[-1]) * 1e3, ang,
+                         np.nan if measured is None else measured - true_mm))
+        r = np.array(rows).reshape(-1, 5)
         col = [f"{r[:, k].mean():.2f} / {np.median(r[:, k]):.2f} / {r[:, k].max():.2f}" if len(r) else "—"
                for k in range(4)]
+        e = r[:, 4][np.isfinite(r[:, 4])]
+        col.append(f"{e.mean():+.2f} / {np.median(e):+.2f} / {e[np.argmax(np.abs(e))]:+.2f}" if len(e) else "—")
         cols.append(col + [f"{fails}/{worlds}"])
     for k, label in enumerate(labels + ("scan failures",)):
         t.add_row(label, cols[0][k], cols[1][k])
+    console.print(t)
+    # The wire's diameter on wires of other gauges (the skill's defaults, centred on the photo).
+    t = Table(title=f"scan_cable's diameter_mm on wires of other diameters (seed {first_seed}, {views} views)")
+    for c in ("true diameter mm", "measured mm", "error mm"):
+        t.add_column(c)
+    for dia in track(diameters, description="diameters", console=console):
+        model, _, _, _, measured, true_mm = _scan_once(
+            first_seed, {"views": views}, {"sim": {"cable": {"diameter": dia / 1000}}})
+        t.add_row(f"{true_mm:.2f}", "scan failed" if model is None else f"{measured:.2f}",
+                  "—" if model is None else f"{measured - true_mm:+.2f}")
     console.print(t)
 
 

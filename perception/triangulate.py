@@ -7,6 +7,7 @@ T_base_cam (4×4) maps camera coordinates to base coordinates, K is the 3×3 int
 - `intersect_rays` / `intersect_ray_bundles`: eq. (3), x̃ = (Σ V_i)⁻¹ Σ V_i t_ci with V_i = I − v_i v_iᵀ (eq. 2),
   the point nearest (least squares) to n ≥ 2 rays; reusable by any later multi-view work.
 - `fit_bspline_3d`: eq. (4), the control points q = B⁺ x̃ of a clamped cubic B-spline over the samples.
+- `cable_diameter_m`: the cable's diameter from its radius in px in each view and its depth there (ours).
 - `triangulate_cable`: per view a 2D spline (a `CableInstance`), sampled at the same arc-length fractions u_j;
   the views' orientations are aligned (a spline may run either way in an image); the samples triangulated;
   the correspondences then refined by epipolar matching (for each sample of view 0, the point of each other
@@ -33,6 +34,30 @@ class View:
     K: np.ndarray
     T_base_cam: np.ndarray
     dist: np.ndarray | None = None
+
+
+def cable_diameter_m(views: list[View], points: np.ndarray) -> float | None:
+    """The cable's diameter (m) from its radius in each view (`CableInstance.radius_px`) and its depth there:
+    per view 2 · radius · depth / focal length, the depth the median along the optical axis of the 3D points
+    (N×3, base frame; e.g. the triangulated shape) that project onto the view's curve (within 3 px of it: the
+    stretch that view saw); the median over the views. None when no view has a radius and such points."""
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, float).reshape(-1, 3)
+    per_view = []
+    for v in views:
+        r = float(v.instance.radius_px) if v.instance is not None else float("nan")
+        T = np.asarray(v.T_base_cam, float)
+        K = np.asarray(v.K, float)
+        depth = (pts - T[:3, 3]) @ T[:3, 2]
+        front = np.isfinite(depth) & (depth > 0)
+        if not (np.isfinite(r) and r > 0 and front.any() and len(v.instance.points) >= 2):
+            continue
+        d, _ = cKDTree(v.instance.sample(400)).query(project_points(pts[front], K, T))
+        on = d <= 3.0
+        if on.any():
+            per_view.append(2.0 * r * float(np.median(depth[front][on])) / (0.5 * (K[0, 0] + K[1, 1])))
+    return float(np.median(per_view)) if per_view else None
 
 
 def pixel_rays(pixels: np.ndarray, K: np.ndarray, T_base_cam: np.ndarray,

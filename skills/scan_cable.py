@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from cell.errors import ConfigError
 from cell.geometry import pose_to_T, T_to_pose
 from perception.dlo import centre_on_image, trim_at_frame
-from perception.triangulate import View, project_points, triangulate_cable
+from perception.triangulate import View, cable_diameter_m, project_points, triangulate_cable
 from skills import keys
 from skills._dlo import (CableModel, blackboard, instance_colour, orient_to_tip, perceive, pick_by_colour,
                          segmenter_for)
@@ -38,8 +38,9 @@ class ScanCable(Skill):
     A shape shorter than ``min_length_m``, higher than ``max_height_m`` above the anchor frame (the table) or
     lower than ``max_depth_m`` below it is not believed.
     Measures the views that saw it (``views_found``), the visible length (``length_m``), the tip position and
-    direction (base frame), the median triangulation residual (``residual_mm``) and the perception time
-    (``perception_ms``). Fails with ``cable_not_found`` when fewer than two views see a matching cable and with
+    direction (base frame), the median triangulation residual (``residual_mm``), the wire's diameter from its
+    width in the views and their depth (``diameter_mm``, `perception.triangulate.cable_diameter_m`) and the
+    perception time (``perception_ms``). Fails with ``cable_not_found`` when fewer than two views see a matching cable and with
     ``shape_not_found`` when the views do not triangulate into one consistent, plausible shape.
     """
 
@@ -139,8 +140,10 @@ class ScanCable(Skill):
                                          f"{p.anchor_frame if anchor is not None else 'base frame'} (allowed {-p.max_depth_m * 1000:+.0f} to "
                                          f"{p.max_height_m * 1000:+.0f} mm; baseline too short, or along the wire?)")
         d = model.tip_direction()
+        diameter = cable_diameter_m(views, points)
         self.measure(length_m=model.length_m, tip=model.tip, tip_direction=d,
-                     residual_mm=float(np.median(shape.residual_m)) * 1000)
+                     residual_mm=float(np.median(shape.residual_m)) * 1000,
+                     diameter_mm=None if diameter is None else round(diameter * 1000, 3))
         self.bb.set(keys.CABLE, model)
 
     def _choose(self, instances, frame) -> int | None:

@@ -9,6 +9,7 @@ from scipy.interpolate import BSpline
 from perception.triangulate import (
     reprojection_check,
     View,
+    cable_diameter_m,
     clamped_knots,
     fit_bspline_3d,
     intersect_ray_bundles,
@@ -114,6 +115,27 @@ def test_cable_shape_from_three_views_with_foreshortening_and_reversed_views():
     assert np.sqrt((d**2).mean()) < 4e-4  # < 0.4 mm RMS from exact projections
     true_len = np.linalg.norm(np.diff(curve, axis=0), axis=1).sum()
     assert shape.length_m() == pytest.approx(true_len, rel=0.01)
+
+
+def test_the_diameter_is_read_from_each_views_radius_at_its_depth():
+    # A 2 mm cable seen from 0.25–0.30 m: each view's radius is what a 2 mm tube measures at the cable's depth
+    # there (0.6 mm off in one view: a mask one px too wide); the median over the views is the diameter.
+    curve = _cable_3d()
+    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.27, yaw=0.3), _look_down(0.36, 0.04, 0.25)]
+    views = []
+    for k, T in enumerate(Ts):
+        v = _view(curve, T)
+        depth = float(np.median((curve - T[:3, 3]) @ T[:3, 2]))
+        v.instance.radius_px = 600.0 * 0.001 / depth + (1.0 if k == 2 else 0.0)
+        views.append(v)
+    assert cable_diameter_m(views, curve) == pytest.approx(0.002, rel=0.02)
+    # Points that no view saw (behind the cameras, or off every curve) give no diameter; nor do views without a
+    # radius.
+    assert cable_diameter_m(views, curve + [0.0, 0.0, 1.0]) is None
+    assert cable_diameter_m(views, curve + [0.5, 0.0, 0.0]) is None
+    for v in views:
+        v.instance.radius_px = float("nan")
+    assert cable_diameter_m(views, curve) is None
 
 
 def test_cable_shape_with_pixel_noise():
