@@ -38,9 +38,10 @@ def test_scan_finds_the_wire_and_its_tip(cell):
     assert rec.measurements["views_found"] == 3
     assert 0.15 < rec.measurements["length_m"] < 0.45
     assert any(kind == "overlay" for kind, _ in rec.artifacts)
-    # the wire's diameter from its width in the views (2-3 px) and the model's depth in each
+    # the wire's diameter from its width in the views (2-3 px) and the model's depth in each; measured 2.01 mm
+    # (≈ 2.6 estimated with the distance transform's radius, half a px too wide)
     true_mm = cell.truth.sampled["cable_diameter"] * 1000
-    assert rec.measurements["diameter_mm"] == pytest.approx(true_mm, rel=0.15)  # measured: 2.01 (the distance transform's radius: ≈ 2.6)
+    assert rec.measurements["diameter_mm"] == pytest.approx(true_mm, rel=0.15)
 
 
 def test_centring_each_view_on_the_photo_sharpens_the_tangent_where_grasp_takes_the_wire(cell):
