@@ -107,12 +107,14 @@ class CableModel:
     """The chosen cable's 3D shape, base frame, metres, ordered from the clamped (or far) end to the free tip.
 
     points: N×3 dense samples of the triangulated spline (seed 001 eq. 4); tip/tip_direction: the free end and
-    the unit vector pointing out of it; length_m: the visible length.
+    the unit vector pointing out of it; length_m: the visible length; diameter_m: the wire's diameter from its
+    width in the views (`perception.triangulate.cable_diameter_m`; None when it could not be read).
     """
 
     points: np.ndarray
     shape: Shape3D | None = None
     colour: tuple[float, float, float] | None = None
+    diameter_m: float | None = None
     measurements: dict[str, Any] = field(default_factory=dict)
 
     @property

@@ -93,7 +93,7 @@ class Grasp(Skill):
         if width_lifted < p.min_width:
             self.fail("grasp_slipped", f"the wire slipped out during the lift (width {width_lifted * 1000:.2f} mm)")
         if p.relook:
-            found, radius = self._relook(tip_g, getattr(model, "colour", None))
+            found, radius = self._relook(tip_g, getattr(model, "colour", None), getattr(model, "diameter_m", None))
             self.measure(relook_found=found, relook_radius_px=radius)
             if not found:
                 self.fail("grasp_slipped", "the re-look does not see the wire held between the fingers")
@@ -101,8 +101,9 @@ class Grasp(Skill):
                                  "tip_g": tip_g, "tip_direction_g": tip_dir_g, "width_m": width_lifted})
         self.measure(model_tip_g=tip_g)
 
-    def _relook(self, tip_g: np.ndarray, colour) -> tuple[bool, float]:
-        """Is a wire seen where its tip should be (±tolerance px) and as wide as one held at the fingers?"""
+    def _relook(self, tip_g: np.ndarray, colour, diameter_m: float | None) -> tuple[bool, float]:
+        """Is a wire seen where its tip should be (±tolerance px) and at least half as wide as the scanned one
+        (`diameter_m`; a 2 mm wire where the scan could not read it) at the fingers' depth?"""
         frame = self.cell.camera(self.params.camera).grab()
         res = perceive(frame.rgb, segmenter_for(self))
         if not res.ok or not res.instances:
@@ -113,7 +114,7 @@ class Grasp(Skill):
         if p_cam[2] <= 0:
             return False, 0.0
         expect_px = (frame.K @ (p_cam[:3] / p_cam[2]))[:2]
-        expect_radius = frame.K[0, 0] * 0.001 / p_cam[2]  # a 2 mm wire at the fingers' depth
+        expect_radius = frame.K[0, 0] * 0.5 * (diameter_m or 0.002) / p_cam[2]  # at the fingers' depth
         candidates = range(len(res.instances))
         if colour is not None:
             idx = pick_by_colour(res.instances, frame.rgb, colour, 0.2)

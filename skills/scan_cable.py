@@ -128,7 +128,9 @@ class ScanCable(Skill):
         if not shape.ok:
             self.fail("shape_not_found", shape.reason or "triangulation failed")
         points = orient_to_tip(shape.evaluate(300), anchor)
-        model = CableModel(points=points, shape=shape, colour=tuple(np.median(colours, axis=0).tolist()))
+        diameter = cable_diameter_m(views, points)
+        model = CableModel(points=points, shape=shape, colour=tuple(np.median(colours, axis=0).tolist()),
+                           diameter_m=diameter)
         z = points[:, 2] - (anchor[2] if anchor is not None else 0.0)
         height, depth = float(np.max(z)), float(np.max(-z))
         self.measure(length_m=model.length_m, max_height_m=height, max_depth_m=depth)
@@ -140,7 +142,6 @@ class ScanCable(Skill):
                                          f"{p.anchor_frame if anchor is not None else 'base frame'} (allowed {-p.max_depth_m * 1000:+.0f} to "
                                          f"{p.max_height_m * 1000:+.0f} mm; baseline too short, or along the wire?)")
         d = model.tip_direction()
-        diameter = cable_diameter_m(views, points)
         self.measure(length_m=model.length_m, tip=model.tip, tip_direction=d,
                      residual_mm=float(np.median(shape.residual_m)) * 1000,
                      diameter_mm=None if diameter is None else round(diameter * 1000, 3))

@@ -39,6 +39,19 @@ def test_grasp_holds_the_wire_after_the_lift(cell):
     assert tcp[2] < 0.01
 
 
+def test_the_re_look_expects_the_scanned_wires_width(cell):
+    # The scan reads the wire's diameter; the re-look after the lift expects a wire at least half that wide at
+    # the fingers. Held is the 2 mm wire: had the scan read 10 mm, what the re-look sees is too thin for it.
+    scan(cell)
+    model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
+    assert model.diameter_m == pytest.approx(0.002, rel=0.15)
+    model.diameter_m = 0.010
+    status, rec = run_skill(cell, "grasp", {"distance_from_tip": 0.03})
+    assert status == Status.FAILURE and rec.cause == "grasp_slipped", rec.message
+    assert "re-look" in rec.message and rec.measurements["relook_found"] is False
+    assert cell.truth.gripper_contacts()["cables"] == ["cable0"]  # it is held all the same
+
+
 def test_a_wire_that_moved_after_the_scan_is_grasp_missed(cell):
     scan(cell)
     model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
