@@ -48,7 +48,7 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components
 from skimage.morphology import skeletonize
 
 from perception.curves import fit_spline, fit_splines, resample_polylines
-from perception.segment import LAB_WEIGHTS
+from perception.segment import LAB_WEIGHTS, build_lab_tables
 from perception.types import REFERENCE_CABLE_WIDTH_PX, REFERENCE_SIDE_PX, CableInstance, DloResult
 
 _OFFSETS_HALF = ((0, 1), (1, 0), (1, 1), (1, -1))  # (dy, dx): each undirected 8-neighbour link once
@@ -520,6 +520,7 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
     view's size and the instances are mapped back to it. elapsed_ms["instances"] is this function's time.
     """
     p = params or DloParams()
+    build_lab_tables()
     t0 = time.perf_counter()
     deadline = t0 + p.time_budget_ms / 1e3
     reason = check_mask(mask)

@@ -29,10 +29,13 @@ import numpy as np
 
 from perception.types import REFERENCE_SIDE_PX, SegmentationResult
 
-# OpenCV builds its 8-bit Lab tables on the first RGB→Lab conversion of a process (≈ 50 ms, 20× a 640×480
-# photo's conversion): built here, once, so that the first image's elapsed_ms is its own processing, as the
-# network's loading is not counted in it either.
-cv2.cvtColor(np.zeros((1, 1, 3), np.uint8), cv2.COLOR_RGB2LAB)
+@functools.cache
+def build_lab_tables() -> None:
+    """Have OpenCV build its 8-bit Lab tables, once per process: it does so on the first RGB→Lab conversion
+    (≈ 50 ms, 20× a 640×480 photo's). Called before an image's clock starts, so that its elapsed_ms is its own
+    processing (the network's loading is not counted in it either); not at import, which commands that read no
+    image (`cell check`, `cell skills`) would pay."""
+    cv2.cvtColor(np.zeros((1, 1, 3), np.uint8), cv2.COLOR_RGB2LAB)
 
 
 def check_image(rgb: Any) -> str | None:
@@ -149,6 +152,7 @@ def segment_classical(rgb: np.ndarray, max_cable_width_px: float = 24.0, min_con
     background, so the residual tells a shadow from nothing; there a pixel is shadow only when it keeps at
     least this share of the background's light (a soft contact shadow), and a cable darker than that stays.
     """
+    build_lab_tables()
     t0 = time.perf_counter()
     reason = check_image(rgb)
     if reason:
@@ -325,6 +329,7 @@ def segment(rgb: np.ndarray, method: str = "learned", segmenter: LearnedSegmente
     smaller than that view so; the learned one otherwise reads a small image as a coarser view of a whole
     scene, and enlarges it to its working resolution.
     """
+    build_lab_tables()  # the instance stage converts to Lab too: not in the first image's time, either segmenter
     if method == "classical":
         return segment_classical(rgb, **kwargs)
     if method == "learned":
