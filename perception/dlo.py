@@ -17,8 +17,10 @@ The method is our own mix of the skeleton-graph family summarised in notes/dlo_m
    summed bending (1 + cos of the two inward directions), the misalignment with the chord between the ends and,
    when an image is given, the colour difference (Lab); an end may stay unpaired (a T: a cable ending at
    another). All pairings are enumerated for ≤ 8 ends (time-boxed), greedy beyond;
-5. segments chained through the pairs → one path per cable (loops allowed); free path ends that face each other
-   across a small gap (occlusion, a segmentation drop-out) are bridged; with the image, across a longer one
+5. segments chained through the pairs → one path per cable (loops allowed); a path that reaches the frame and
+   turns back there is cut at the turn (two cables that leave the view at one point merge there, and what
+   lies beyond the frame is not seen); free path ends that face each other across a small gap (occlusion, a
+   segmentation drop-out) are bridged; with the image, across a longer one
    where the photo shows a cable between them, and each end walks on along what the photo still shows past
    the mask (a stretch the segmenter lost); each end is extended along its tangent to where the mask ends
    (the skeleton stops about one radius short of the real tip);
@@ -66,6 +68,12 @@ class DloParams:
     max_pair_cost: float = 0.9  # an end pairing costlier than this leaves both ends free
     unpaired_cost: float = 0.45  # cost of leaving an end free at a cluster
     colour_weight: float = 0.5  # weight of the Lab colour difference in the pairing cost (with an image)
+    # A path that reaches the image frame and turns back there, by more than frame_turn_deg within
+    # frame_turn_arc_factor·radius of its length, is cut at the turn: what lies beyond the frame is not seen, so
+    # the two stretches are two visible pieces (two cables that meet at the frame, or one that leaves the view and
+    # comes back). No cable bends that sharply on its own (0 = no cut).
+    frame_turn_deg: float = 90.0
+    frame_turn_arc_factor: float = 6.0
     gap_factor: float = 5.0  # free ends closer than gap_factor·radius (+6 px) and aligned are bridged
     gap_max_angle_deg: float = 35.0
     # With an image: free ends up to this far apart that face each other (each tangent within
@@ -615,6 +623,7 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     # off its middle, where the distance transform reads 1.5 px short; its largest value within 2 px is the
     # radius (along a cable it is flat, so this adds nothing at the middle).
     dt_r = cv2.dilate(dt, np.ones((5, 5), np.uint8)) if half else dt
+    polylines = _cut_at_frame_turns(polylines, m, dt_r, p)
     polylines = _bridge_gaps(polylines, dt, dt_r, p, deadline)
     walked = [0.0] * len(polylines)  # px each path gained by walking on past the mask
     if rgb is not None:
@@ -1138,6 +1147,92 @@ def _empty_length(a: np.ndarray, b: np.ndarray, dt: np.ndarray) -> float:
     xy = np.round(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)).astype(int)
     xy = np.clip(xy, 0, [dt.shape[1] - 1, dt.shape[0] - 1])
     return dist * float(np.count_nonzero(dt[xy[:, 1], xy[:, 0]] <= 0)) / n
+
+
+def _reaches_frame(point: np.ndarray, m: np.ndarray, within: float) -> bool:
+    """Whether the image border nearest to `point` (x, y px) is at most `within` px away and the mask holds
+    every px on the way there (the band runs on into the frame)."""
+    h, w = m.shape
+    x, y = float(point[0]), float(point[1])
+    gaps = np.array([x + 0.5, w - 0.5 - x, y + 0.5, h - 0.5 - y])
+    side = int(np.argmin(gaps))
+    if gaps[side] > within:
+        return False
+    t = np.arange(0.0, gaps[side] + 1.0)
+    step = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))[side]
+    xs = np.clip(np.round(x + step[0] * t).astype(int), 0, w - 1)
+    ys = np.clip(np.round(y + step[1] * t).astype(int), 0, h - 1)
+    return bool(m[ys, xs].all())
+
+
+def _cut_at_frame_turns(polylines: list[np.ndarray], m: np.ndarray, dt_r: np.ndarray,
+                        p: DloParams) -> list[np.ndarray]:
+    """Each path cut where it turns back at the image frame (`DloParams.frame_turn_deg`): where its heading
+    `frame_turn_arc_factor`·radius / 2 before a point and as far after it (each over a chord of 2 radii; at
+    least 12 / 4 px) differ by more than that angle and both of those points lie a radius farther from the
+    frame than it (the path turns back into the view, not to run along the frame), at the sharpest point of
+    each such run, if the mask `m` runs on from that point to the nearest border, no farther than a pruned
+    spur and a radius (`spur_factor` + 1 radii, + 3 px): two bands that meet at the frame merge into one some
+    px inside it, and the stub of skeleton from there to the frame is pruned as a spur. All paths at once; a cut path's pieces are its
+    points resampled every 1 px (sharing the cut point), the others are returned as they are."""
+    if p.frame_turn_deg <= 0 or not polylines:
+        return polylines
+    h, w = m.shape
+
+    def border_gap(pts: np.ndarray) -> np.ndarray:
+        return np.minimum.reduce([pts[:, 0] + 0.5, w - 0.5 - pts[:, 0], pts[:, 1] + 0.5, h - 0.5 - pts[:, 1]])
+
+    # Each path's radius: the mean of the distance transform where it is positive (a rough one is enough here).
+    pts = np.concatenate(polylines)
+    of = np.repeat(np.arange(len(polylines)), [len(pl) for pl in polylines])
+    xy = np.clip(np.round(pts).astype(int), 0, [w - 1, h - 1])
+    v = dt_r[xy[:, 1], xy[:, 0]]
+    r = np.maximum(np.bincount(of, weights=v, minlength=len(polylines))
+                   / np.maximum(np.bincount(of, weights=v > 0, minlength=len(polylines)), 1), 1.0)
+    # Only points that near the frame can be cut points (below): the turn is measured there alone, on the paths
+    # that have such points, resampled every 1 px.
+    reach = (p.spur_factor + 1.0) * r + 3.0
+    near = np.unique(of[border_gap(pts) <= reach[of] + 1.0])
+    if not len(near):
+        return polylines
+    q, sizes = resample_polylines([polylines[i] for i in near], 1.0)
+    path_of = np.repeat(near, sizes)
+    gap = border_gap(q)
+    k = np.flatnonzero(gap <= reach[path_of])
+    bounds = np.cumsum(sizes)
+    first, last = np.repeat(bounds - sizes, sizes)[k], np.repeat(bounds - 1, sizes)[k]
+    half_chord = np.maximum(2, np.round(r)).astype(int)[path_of[k]]
+    half_arc = np.maximum(6, np.round(0.5 * p.frame_turn_arc_factor * r)).astype(int)[path_of[k]]
+    inside = (k - half_arc - half_chord >= first) & (k + half_arc + half_chord <= last)
+    k, first, last, half_chord, half_arc = k[inside], first[inside], last[inside], half_chord[inside], half_arc[inside]
+    if not len(k):
+        return polylines
+    a, b = k - half_arc, k + half_arc
+    before, after = q[a + half_chord] - q[a - half_chord], q[b + half_chord] - q[b - half_chord]
+    cos = (before * after).sum(axis=1) / np.maximum(
+        np.linalg.norm(before, axis=1) * np.linalg.norm(after, axis=1), 1e-9)
+    # … and turns back into the view: both sides lead away from the frame (a cable that turns to run along it
+    # is left whole).
+    rk = r[path_of[k]]
+    away = (gap[a] >= gap[k] + rk) & (gap[b] >= gap[k] + rk)
+    sharp = (cos < np.cos(np.radians(p.frame_turn_deg))) & away
+    idx, cos = k[sharp], cos[sharp]
+    if not len(idx):
+        return polylines
+    cuts: dict[int, list[int]] = {}
+    for run in np.split(np.arange(len(idx)), np.flatnonzero((np.diff(idx) > 1) | (np.diff(path_of[idx]) != 0)) + 1):
+        at = int(idx[run[np.argmin(cos[run])]])
+        if _reaches_frame(q[at], m, reach[path_of[at]]):
+            cuts.setdefault(int(path_of[at]), []).append(at)
+    out: list[np.ndarray] = []
+    for i, pl in enumerate(polylines):
+        if i not in cuts:
+            out.append(pl)
+            continue
+        j = int(np.searchsorted(near, i))
+        edges = [int(bounds[j] - sizes[j])] + cuts[i] + [int(bounds[j] - 1)]
+        out += [q[e0:e1 + 1] for e0, e1 in zip(edges[:-1], edges[1:])]
+    return out
 
 
 def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, dt_r: np.ndarray, p: DloParams,

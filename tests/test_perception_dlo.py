@@ -358,6 +358,52 @@ def test_a_path_along_the_image_border_is_an_artefact():
     assert _dist_to_curve(res.instances[0].points, _curve("arc")).max() < 3.0
 
 
+def test_two_cables_that_meet_at_the_frame_are_two_not_one_that_turns_back():
+    """Two wires that leave the view at the same point of its right edge (a V with its apex on the frame): the
+    mask shows one bent band, which only the frame turns back; no cable bends that sharply."""
+    t = np.linspace(0, 1, 300)[:, None]
+    apex = np.array([639.0, 240.0])
+    upper = (1 - t) * np.array([380.0, 130.0]) + t * apex
+    lower = (1 - t) * np.array([380.0, 350.0]) + t * apex
+    m = _draw([upper, lower], width=8)
+    res = extract_instances(m)
+    assert res.ok, res.reason
+    assert len(res.instances) == 2
+    for inst, line in zip(sorted(res.instances, key=lambda i: i.points[:, 1].mean()), (upper, lower)):
+        assert np.median(_dist_to_curve(inst.points, line)) < 1.5
+    # The cut is what keeps them apart: without it the V is one path.
+    assert len(extract_instances(m, params=DloParams(frame_turn_deg=0.0)).instances) == 1
+
+
+def _bent(corner_xy, legs) -> np.ndarray:
+    """A polyline from `corner_xy` along each leg ((dx, dy) px) in turn, every 1 px."""
+    pts, at = [], np.asarray(corner_xy, float)
+    for leg in legs:
+        leg = np.asarray(leg, float)
+        n = int(np.linalg.norm(leg))
+        pts.append(at + np.linspace(0, 1, n, endpoint=False)[:, None] * leg)
+        at = at + leg
+    return np.concatenate(pts + [at[None]])
+
+
+@pytest.mark.parametrize("shape", ["U along the edge", "corner onto the edge"])
+def test_a_cable_that_bends_beside_the_frame_stays_one(shape):
+    """A U-turn of a 75 px radius whose outside runs along the right edge, within a radius of it; a cable that
+    comes to the left edge and turns to run along it (it does not turn back into the view)."""
+    if shape == "U along the edge":
+        a = np.linspace(-np.pi / 2, np.pi / 2, 300)
+        bend = np.stack([560 + 75 * np.cos(a), 240 + 75 * np.sin(a)], axis=1)
+        tail = np.linspace(300, 559, 100)
+        curve = np.concatenate([np.stack([tail, np.full(100, 165.0)], 1), bend,
+                                np.stack([tail[::-1], np.full(100, 315.0)], 1)])
+    else:
+        curve = _bent((320.0, 250.0), [(-316.0, -100.0), (0.0, 110.0)])  # a turn of 108°, at x = 4
+    res = extract_instances(_draw([curve], width=8))
+    assert res.ok, res.reason
+    assert len(res.instances) == 1
+    assert np.median(_dist_to_curve(res.instances[0].points, curve)) < 1.0
+
+
 def test_an_edge_between_two_surfaces_is_not_a_cable():
     """The mask holds a cable and a thin band on a step edge (a sheet of paper ending): with the image, the
     instance stage keeps only what differs from the surface on both sides."""
