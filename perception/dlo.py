@@ -28,7 +28,8 @@ The method is our own mix of the skeleton-graph family summarised in notes/dlo_m
    reported is half the median distance between them), then a cubic least-squares B-spline (knots every
    `knot_spacing_px` ≈ 12 px; `perception.curves`) per path,
    parameterised by arc-length fraction; points resampled every `spacing_px` along it; paths that are not
-   cables are dropped (too short, along the frame, no contrast with the surface on both sides).
+   cables are dropped (too short, a short glimpse with both ends at the frame, along the frame, no contrast
+   with the surface on both sides).
 
 Per-path work is batched where it is many small array operations (end directions, centring, contrast, crossing
 costs): at 10 cables an image, the overhead of a numpy call per cable is what costs.
@@ -61,6 +62,13 @@ class DloParams:
     """Tuning of `extract_instances` (pixels at the mask's resolution)."""
 
     min_length_px: float = 60.0  # shorter instances are dropped (specks, stubs, glimpses at the frame)
+    # An instance whose two ends both lie at the image frame (`at_frame`) — a cable seen crossing a corner or a
+    # strip of the view, neither tip in it — is kept only when this × min_length_px long: a stub with its tip
+    # in view is something to grasp, a short glimpse of a course is not. A glimpse is short against the view
+    # too: the limit is at most max_glimpse_share of the image's longer side (a close-up, whose cables cross
+    # most of it).
+    min_glimpse_factor: float = 1.5
+    max_glimpse_share: float = 0.15
     spacing_px: float = 4.0  # output centreline point spacing
     spur_factor: float = 2.0  # spurs shorter than spur_factor·radius (+3 px) are pruned
     merge_factor: float = 2.5  # junctions closer than merge_factor·radius (+3 px) form one crossing
@@ -993,6 +1001,7 @@ def _cable_instances(paths_r: list[tuple[np.ndarray, float]], walked: list[float
     between the mask's edges (`edge_r`) where it was measured there: the checks are set in radii of the
     distance transform (half a px more on a pixel-exact band), and keep reading that one."""
     h, w = shape
+    glimpse = min(p.min_glimpse_factor * p.min_length_px, p.max_glimpse_share * max(h, w))
     instances, reported = [], []
     fits = fit_splines([pts for pts, _ in paths_r], p.spacing_px, p.knot_spacing_px)
     for (pts, r), (out, tck, length), wk, er in zip(paths_r, fits, walked, edge_r):
@@ -1000,6 +1009,8 @@ def _cable_instances(paths_r: list[tuple[np.ndarray, float]], walked: list[float
             continue
         if _border_share(out, w, h, p.border_margin_px) > p.max_border_share:
             continue  # runs along the frame: an edge or vignetting, not a cable
+        if length - wk < glimpse and at_frame(out[[0, -1]], shape).all():
+            continue  # a short glimpse of a cable that crosses the view: neither tip in it
         instances.append(CableInstance(points=out, radius_px=r, tck=tck, length_px=length))
         reported.append(r if er is None else er)
     if rgb is not None and instances and (p.min_contrast_support > 0 or p.seam_max_alike > 0):
@@ -1173,8 +1184,9 @@ def _cut_at_frame_turns(polylines: list[np.ndarray], m: np.ndarray, dt_r: np.nda
     frame than it (the path turns back into the view, not to run along the frame), at the sharpest point of
     each such run, if the mask `m` runs on from that point to the nearest border, no farther than a pruned
     spur and a radius (`spur_factor` + 1 radii, + 3 px): two bands that meet at the frame merge into one some
-    px inside it, and the stub of skeleton from there to the frame is pruned as a spur. All paths at once; a cut path's pieces are its
-    points resampled every 1 px (sharing the cut point), the others are returned as they are."""
+    px inside it, and the stub of skeleton from there to the frame is pruned as a spur. All paths at once; a
+    cut path's pieces are its points resampled every 1 px (sharing the cut point), the others are returned as
+    they are."""
     if p.frame_turn_deg <= 0 or not polylines:
         return polylines
     h, w = m.shape

@@ -404,6 +404,29 @@ def test_a_cable_that_bends_beside_the_frame_stays_one(shape):
     assert np.median(_dist_to_curve(res.instances[0].points, curve)) < 1.0
 
 
+def test_a_short_glimpse_of_a_cable_across_a_corner_is_dropped_a_stub_with_its_tip_in_view_is_not():
+    """84 px of a cable crossing the bottom-right corner (both ends cut by the frame) is shorter than 1.5 × the
+    60 px minimum; a 71 px stub that ends inside the view, and a 140 px piece across the corner, are kept, and so
+    is a 76 px one across a 200×150 view (the limit is at most 15 % of the view's longer side)."""
+    def line(a, b):
+        t = np.linspace(0, 1, 200)[:, None]
+        return (1 - t) * np.asarray(a, float) + t * np.asarray(b, float)
+
+    glimpse, stub, long_piece = line((640, 420), (580, 480)), line((640, 420), (585, 465)), line((640, 380), (540, 480))
+    res = extract_instances(_draw([glimpse, _curve("arc")], width=8))
+    assert res.ok and len(res.instances) == 1
+    assert _dist_to_curve(res.instances[0].points, _curve("arc")).max() < 3.0
+    assert len(extract_instances(_draw([glimpse], width=8), params=DloParams(min_glimpse_factor=1.0)).instances) == 1
+    for kept in (stub, long_piece):
+        res = extract_instances(_draw([kept], width=8))
+        assert res.ok and len(res.instances) == 1
+        assert np.median(_dist_to_curve(res.instances[0].points, kept)) < 1.5
+    # In a small view read as it is (a close-up's crop), the same length across it is most of the view: kept.
+    across = line((0, 30), (70, 0))
+    res = extract_instances(_draw([across], width=8, shape=(150, 200)), params=DloParams(reference_side_px=0))
+    assert res.ok and len(res.instances) == 1
+
+
 def test_an_edge_between_two_surfaces_is_not_a_cable():
     """The mask holds a cable and a thin band on a step edge (a sheet of paper ending): with the image, the
     instance stage keeps only what differs from the surface on both sides."""
