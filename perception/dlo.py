@@ -89,7 +89,7 @@ class DloParams:
     # shows a cable between them — the smooth curve through both ends differs from the surface on both sides
     # along evidence_min_support of its length (a wire the segmenter saw only in pieces: pale insulation, a
     # stripe, a crossing's shadow).
-    evidence_gap_px: float = 100.0
+    evidence_gap_px: float = 150.0
     evidence_max_angle_deg: float = 30.0
     evidence_min_support: float = 0.8
     evidence_max_colour: float = 60.0  # Lab distance of the two ends' colours (a two-tone wire shows either)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -191,6 +192,25 @@ def test_a_long_gap_is_bridged_where_the_image_shows_the_cable_and_only_there():
     cv2.polylines(other, [np.round(curve[right] * 16).astype(np.int32).reshape(-1, 1, 2)], False, (170, 40, 40), 9,
                   cv2.LINE_AA, 4)
     assert len(extract_instances(mask, other).instances) == 2
+
+
+def test_a_gap_of_140_px_is_bridged_on_the_photos_evidence_alone():
+    """With the walk off, the evidence bridge alone joins two pieces of a wire 140 px apart (a pale wire lost
+    along most of a stretch, 00038 of the dev photos), and only within its reach."""
+    curve = _curve("diag1")
+    rgb = np.full((480, 640, 3), (200, 190, 170), np.uint8)
+    cv2.polylines(rgb, [np.round(curve * 16).astype(np.int32).reshape(-1, 1, 2)], False, (60, 140, 60), 9,
+                  cv2.LINE_AA, 4)
+    mask = _draw([curve])
+    for x, y in curve[(curve[:, 0] > 260) & (curve[:, 0] < 350)]:
+        cv2.circle(mask, (int(round(x)), int(round(y))), 7, 0, -1)
+    no_walk = DloParams(walk_max_px=0.0)
+    res = extract_instances(mask, rgb, no_walk)
+    assert res.ok and len(res.instances) == 1
+    d = _dist_to_curve(res.instances[0].points, curve)
+    assert d.mean() < 1.5 and d.max() < 6.0  # the join is the cubic through the two ends (their directions
+    # read off round-cut ends), not the cable's own centre
+    assert len(extract_instances(mask, rgb, replace(no_walk, evidence_gap_px=100.0)).instances) == 2
 
 
 def test_an_end_the_segmenter_lost_is_followed_on_the_photo_as_far_as_the_cable_goes():
