@@ -90,7 +90,7 @@ class DloParams:
     # along evidence_min_support of its length (a wire the segmenter saw only in pieces: pale insulation, a
     # stripe, a crossing's shadow).
     evidence_gap_px: float = 150.0
-    evidence_max_angle_deg: float = 30.0
+    evidence_max_angle_deg: float = 45.0
     evidence_min_support: float = 0.8
     evidence_max_colour: float = 60.0  # Lab distance of the two ends' colours (a two-tone wire shows either)
     # With an image: each path end walks on past the mask while the photo shows a cable there (`_walk_ends`).

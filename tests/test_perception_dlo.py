@@ -213,6 +213,26 @@ def test_a_gap_of_140_px_is_bridged_on_the_photos_evidence_alone():
     assert len(extract_instances(mask, rgb, replace(no_walk, evidence_gap_px=100.0)).instances) == 2
 
 
+def test_a_gap_across_a_bend_is_bridged_where_the_ends_meet_the_chord_at_35_degrees():
+    """A wire bent round a 90 px radius, about 70° of its arc lost by the mask between the skeleton's ends (each
+    end's tangent some 35° off the line between them: a ring crossing under another cable, 00026 of the dev
+    photos), walk off."""
+    a = np.radians(np.linspace(160, 380, 800))
+    curve = np.stack([320 + 90 * np.cos(a), 300 + 90 * np.sin(a)], axis=1)
+    rgb = np.full((480, 640, 3), (200, 190, 170), np.uint8)
+    cv2.polylines(rgb, [np.round(curve * 16).astype(np.int32).reshape(-1, 1, 2)], False, (60, 140, 60), 9,
+                  cv2.LINE_AA, 4)
+    mask = _draw([curve])
+    deg = np.degrees(a)
+    for x, y in curve[(deg > 250) & (deg < 290)]:  # the skeleton's ends lie another 20° or so down the arc
+        cv2.circle(mask, (int(round(x)), int(round(y))), 5, 0, -1)
+    no_walk = DloParams(walk_max_px=0.0)
+    res = extract_instances(mask, rgb, no_walk)
+    assert res.ok and len(res.instances) == 1
+    assert np.median(_dist_to_curve(res.instances[0].points, curve)) < 1.5
+    assert len(extract_instances(mask, rgb, replace(no_walk, evidence_max_angle_deg=30.0)).instances) == 2
+
+
 def test_an_end_the_segmenter_lost_is_followed_on_the_photo_as_far_as_the_cable_goes():
     # The mask stops 80 px short of the cable's real end (its last stretch pale in the segmenter's eyes);
     # the photo shows the cable to its end, and beyond it only the surface.
