@@ -374,15 +374,17 @@ def _radius_table(images, wires):
     truths = []
     for rgb, seen in zip(images, wires):
         seg = segment_classical(rgb)
-        for label, params in rows.items():
+        trees = [(cKDTree(px), r_true) for px, r_true in seen]
+        for row, (label, params) in enumerate(rows.items()):
             res = extract_instances(seg.mask, rgb, params, seg.fine_mask)
             for inst in res.instances if res.ok else []:
-                for px, r_true in seen:
-                    d, j = cKDTree(px).query(inst.points)
+                for tree, r_true in trees:
+                    d, j = tree.query(inst.points)
                     if np.mean(d <= 3.0) >= 0.7:
-                        errors[label].append(inst.radius_px - float(np.median(r_true[j[d <= 3.0]])))
-                        if label == next(iter(rows)):
-                            truths.append(float(np.median(r_true[j[d <= 3.0]])))
+                        true = float(np.median(r_true[j[d <= 3.0]]))
+                        errors[label].append(inst.radius_px - true)
+                        if row == 0:
+                            truths.append(true)
     t = Table(title=f"radius of the sim wire (classical masks; {len(truths)} instances, true radius "
                     f"{np.min(truths):.2f}–{np.max(truths):.2f} px)")
     for c in ("radius", "mean error px", "mean |error| px", "instances"):

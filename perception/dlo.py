@@ -1160,12 +1160,18 @@ def _empty_length(a: np.ndarray, b: np.ndarray, dt: np.ndarray) -> float:
     return dist * float(np.count_nonzero(dt[xy[:, 1], xy[:, 0]] <= 0)) / n
 
 
+def _border_gaps(points: np.ndarray, w: int, h: int) -> np.ndarray:
+    """N×4: each point's (x, y px) distance to the image's left, right, top and bottom edge (pixel edges)."""
+    x, y = points[:, 0], points[:, 1]
+    return np.stack([x + 0.5, w - 0.5 - x, y + 0.5, h - 0.5 - y], axis=1)
+
+
 def _reaches_frame(point: np.ndarray, m: np.ndarray, within: float) -> bool:
     """Whether the image border nearest to `point` (x, y px) is at most `within` px away and the mask holds
     every px on the way there (the band runs on into the frame)."""
     h, w = m.shape
     x, y = float(point[0]), float(point[1])
-    gaps = np.array([x + 0.5, w - 0.5 - x, y + 0.5, h - 0.5 - y])
+    gaps = _border_gaps(np.array([[x, y]]), w, h)[0]
     side = int(np.argmin(gaps))
     if gaps[side] > within:
         return False
@@ -1190,10 +1196,6 @@ def _cut_at_frame_turns(polylines: list[np.ndarray], m: np.ndarray, dt_r: np.nda
     if p.frame_turn_deg <= 0 or not polylines:
         return polylines
     h, w = m.shape
-
-    def border_gap(pts: np.ndarray) -> np.ndarray:
-        return np.minimum.reduce([pts[:, 0] + 0.5, w - 0.5 - pts[:, 0], pts[:, 1] + 0.5, h - 0.5 - pts[:, 1]])
-
     # Each path's radius: the mean of the distance transform where it is positive (a rough one is enough here).
     pts = np.concatenate(polylines)
     of = np.repeat(np.arange(len(polylines)), [len(pl) for pl in polylines])
@@ -1204,19 +1206,19 @@ def _cut_at_frame_turns(polylines: list[np.ndarray], m: np.ndarray, dt_r: np.nda
     # Only points that near the frame can be cut points (below): the turn is measured there alone, on the paths
     # that have such points, resampled every 1 px.
     reach = (p.spur_factor + 1.0) * r + 3.0
-    near = np.unique(of[border_gap(pts) <= reach[of] + 1.0])
+    near = np.unique(of[_border_gaps(pts, w, h).min(axis=1) <= reach[of] + 1.0])
     if not len(near):
         return polylines
     q, sizes = resample_polylines([polylines[i] for i in near], 1.0)
     path_of = np.repeat(near, sizes)
-    gap = border_gap(q)
+    gap = _border_gaps(q, w, h).min(axis=1)
     k = np.flatnonzero(gap <= reach[path_of])
     bounds = np.cumsum(sizes)
     first, last = np.repeat(bounds - sizes, sizes)[k], np.repeat(bounds - 1, sizes)[k]
     half_chord = np.maximum(2, np.round(r)).astype(int)[path_of[k]]
     half_arc = np.maximum(6, np.round(0.5 * p.frame_turn_arc_factor * r)).astype(int)[path_of[k]]
     inside = (k - half_arc - half_chord >= first) & (k + half_arc + half_chord <= last)
-    k, first, last, half_chord, half_arc = k[inside], first[inside], last[inside], half_chord[inside], half_arc[inside]
+    k, half_chord, half_arc = k[inside], half_chord[inside], half_arc[inside]
     if not len(k):
         return polylines
     a, b = k - half_arc, k + half_arc
