@@ -27,7 +27,9 @@ Parts:
 - scan: the scan_cable skill on randomised simulated cells (the cell's own segmenter and cameras): the 3D
   model's distance to the true centreline, its tip error, its tangent where grasp takes the wire and the
   wire's measured diameter, with the views centred on the photo (the skill's default) and without.
-- speed: per 640×480 photo, the instance + spline stage and the full pipeline with the learned segmenter.
+- speed: per 640×480 photo, the instance + spline stage and the full pipeline with the learned segmenter,
+  under the allocator settings that the `cell` process applies (cell/runtime.py; every part runs so);
+  `--malloc-defaults` times them under glibc's own.
 Simulator/render ground truth is used here only, never by perception itself.
 """
 
@@ -51,6 +53,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from cell.runtime import keep_arrays_on_heap  # noqa: E402
 from models.synth import _background, _clutter, _degrade  # noqa: E402  (procedural backgrounds for renders)
 from perception.curves import point_to_polyline, resample_polyline  # noqa: E402
 from perception.dlo import DloParams, at_frame, centre_on_image, extract_instances, perceive_dlo  # noqa: E402
@@ -682,7 +685,7 @@ def bench_tip(segmenter, trials=30, seed=9):
 
 # --- speed -----------------------------------------------------------------------------------------
 
-def bench_speed(segmenter, limit=30):
+def bench_speed(segmenter, allocator, limit=30):
     import torch
 
     items = load_dev(limit)
@@ -724,7 +727,7 @@ def bench_speed(segmenter, limit=30):
         rows.append((f"full pipeline (auto, {label})", 1, [r.elapsed_ms["total"] for r in results]))
     load = os.getloadavg()[0]
     t = Table(title=f"speed per 640×480 photo ({len(items)} photos, {os.cpu_count()} CPU cores, "
-                    f"load average {load:.1f} at the end of the run)")
+                    f"load average {load:.1f} at the end of the run; {allocator})")
     for c in ("stage", "torch threads", "median ms", "mean ms", "95th pct ms"):
         t.add_column(c)
     for label, threads, v in rows:
@@ -858,7 +861,11 @@ def main():
     ap.add_argument("--geometry-mask", choices=["learned", "classical", "truth", "all"], default="all",
                     help="masks for the shape3d and tip parts (truth = the exact rendered mask: geometry alone)")
     ap.add_argument("--overlays", default=None, help="also write overlay PNGs of a few real photos to this folder")
+    ap.add_argument("--malloc-defaults", action="store_true",
+                    help="time under glibc's own allocator settings, not the ones `cell` applies (cell/runtime.py)")
     args = ap.parse_args()
+    if not args.malloc_defaults:
+        keep_arrays_on_heap()  # what the `cell` process runs under: its timings are the ones measured
     import torch
 
     # One thread unless asked: on a shared, oversubscribed CPU, OpenMP's spinning threads make 2 threads
@@ -898,7 +905,7 @@ def main():
     if args.part in ("all", "scan"):
         bench_scan()
     if args.part in ("all", "speed"):
-        bench_speed(learned)
+        bench_speed(learned, allocator="glibc's allocator defaults" if args.malloc_defaults else "cell's allocator settings")
     if args.overlays:
         write_overlays(learned, args.overlays)
 

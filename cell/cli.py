@@ -35,6 +35,9 @@ class CellGroup(click.Group):
 @click.version_option(package_name="harnesscell")
 def cli() -> None:
     """harnesscell: run wire-harness recipes on a real or simulated robot cell."""
+    from cell.runtime import keep_arrays_on_heap
+
+    keep_arrays_on_heap()  # image-sized arrays reused, not page-faulted in anew for every photo (cell/runtime.py)
 
 
 main = cli  # console-script entry point (pyproject: cell = "cell.cli:main")
