@@ -8,17 +8,32 @@ one banded solve, the same result): cubic, clamped, with uniform knots in arc-le
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.interpolate import make_lsq_spline
 from scipy.linalg import solveh_banded
+
+
+def step_lengths(points: np.ndarray) -> np.ndarray:
+    """The lengths of a polyline's steps (N×D → N−1): the values of the norms of np.diff(points, axis=0), at a
+    third of np.linalg.norm's cost (this runs for every path of every image)."""
+    d = points[1:] - points[:-1]
+    return np.sqrt(np.einsum("ij,ij->i", d, d))
+
+
+def arc_length(points: np.ndarray) -> np.ndarray:
+    """Arc length from the first point at each point of a polyline (N×D → N, starting at 0)."""
+    s = np.zeros(len(points))
+    np.cumsum(step_lengths(np.asarray(points, float)), out=s[1:])
+    return s
 
 
 def resample_polyline(points: np.ndarray, spacing: float = 1.0) -> np.ndarray:
     """Polyline (N×D: px, or a 3D curve in m) resampled every `spacing` of arc length (first and last points
     kept)."""
     points = np.asarray(points, float)
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc_length(points)
     if s[-1] <= 0:
         return points[:1]
     n = max(2, int(np.ceil(s[-1] / spacing)) + 1)
@@ -31,7 +46,7 @@ def resample_polylines(lines: list[np.ndarray], spacing: float) -> tuple[np.ndar
     number of points of each line). A line of zero length gives its first point."""
     n = np.array([len(pl) for pl in lines])
     pts = np.concatenate(lines).astype(float)
-    step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    step = step_lengths(pts)
     ends = np.cumsum(n) - 1
     step[ends[:-1]] = 1.0  # a unit gap between one line's last point and the next one's first (never sampled)
     s = np.concatenate([[0.0], np.cumsum(step)])
@@ -74,20 +89,25 @@ def _spline_setup(points: np.ndarray, spacing: float,
     pts = np.asarray(points, float)
     if len(pts) < 2:
         return pts, None, 0, None
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    if seg.max() > spacing:
+    if step_lengths(pts).max() > spacing:
         pts = resample_polyline(pts, spacing / 2)
-        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc_length(pts)
     if s[-1] <= 1e-9:
         return pts, s, 0, None
     k = min(3, len(pts) - 1)
     # At least two points per knot span on average: with as many coefficients as points the least-squares
     # system is near singular wherever a span holds none (points 3 px apart, knots scaled down to 3 px on a
     # small image), and the curve goes wild there.
-    n_inner = int(np.clip(round(s[-1] / knot_px) - 1, 0, max(0, (len(pts) - 1) // 2 - k)))
+    n_inner = max(0, min(round(float(s[-1]) / knot_px) - 1, (len(pts) - 1) // 2 - k))
+    return pts, s, k, _clamped_knots(k, n_inner)
+
+
+@functools.lru_cache(maxsize=256)
+def _clamped_knots(k: int, n_inner: int) -> np.ndarray:
+    """Clamped knots of degree k with n_inner uniform inner knots on [0, 1] (read-only: shared between calls)."""
     knots = np.concatenate([np.zeros(k + 1), np.linspace(0.0, 1.0, n_inner + 2)[1:-1], np.ones(k + 1)])
-    return pts, s, k, knots
+    knots.flags.writeable = False
+    return knots
 
 
 def fit_spline(points: np.ndarray, spacing: float, knot_px: float) -> tuple[np.ndarray, tuple | None, float]:
@@ -116,7 +136,7 @@ def _fit_prepared(pts: np.ndarray, s: np.ndarray | None, k: int, knots: np.ndarr
     out = spl(np.linspace(0.0, 1.0, n))
     if _leaves_its_points(out, pts):
         return resample_polyline(pts, spacing), None, float(s[-1])
-    length = float(np.linalg.norm(np.diff(out, axis=0), axis=1).sum())
+    length = float(step_lengths(out).sum())
     return out, (spl.t, [spl.c[:, 0], spl.c[:, 1]], k), length
 
 
@@ -221,5 +241,5 @@ def fit_splines(lines: list[np.ndarray], spacing: float, knot_px: float) -> list
             continue
         c = coef[coef0[k]:coef0[k] + n_coef[k]]
         out[i] = (piece, (knots[k], [c[:, 0].copy(), c[:, 1].copy()], 3),
-                  float(np.linalg.norm(np.diff(piece, axis=0), axis=1).sum()))
+                  float(step_lengths(piece).sum()))
     return out

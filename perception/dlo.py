@@ -50,7 +50,7 @@ from scipy import sparse
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 from skimage.morphology import skeletonize
 
-from perception.curves import fit_spline, fit_splines, resample_polylines
+from perception.curves import arc_length, fit_spline, fit_splines, resample_polylines
 from perception.segment import LAB_WEIGHTS, build_lab_tables
 from perception.types import REFERENCE_CABLE_WIDTH_PX, REFERENCE_SIDE_PX, CableInstance, DloResult
 
@@ -150,9 +150,9 @@ def _as_bool(mask: np.ndarray) -> np.ndarray:
 
 def _fill_small_holes(m: np.ndarray, max_area: int) -> np.ndarray:
     inv = (~m).astype(np.uint8)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(inv, connectivity=4)
-    small = np.zeros(n, bool)
-    small[1:] = stats[1:, cv2.CC_STAT_AREA] <= max_area
+    n, labels = cv2.connectedComponents(inv, connectivity=4)  # the areas by bincount: a third of WithStats' time
+    small = np.bincount(labels.ravel(), minlength=n) <= max_area
+    small[0] = False
     # A hole touching the border is background, not a hole.
     for edge in (labels[0], labels[-1], labels[:, 0], labels[:, -1]):
         small[edge] = False
@@ -509,7 +509,7 @@ def trim_at_frame(instance: CableInstance, shape: tuple[int, int], trim_px: floa
     p = params or DloParams()
     n = max(int(round(instance.length_px)) + 1, 2)
     pts = instance.sample(np.linspace(0.0, 1.0, n))
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    s = arc_length(pts)
     cut = at_frame(pts[[0, -1]], shape, margin)
     if not cut.any() or s[-1] < 4 * trim_px:
         return instance
@@ -952,7 +952,7 @@ def _trim_and_regrow(polylines: list[np.ndarray], walked: list[float], m: np.nda
                      p: DloParams, deadline: float) -> tuple[list[tuple[np.ndarray, float]], list[float]]:
     """The end of stage 5: each path's radius, its ends trimmed and re-grown to the mask's edge. Returns
     (points, radius) per path long enough to keep, and the px each of those walked past the mask."""
-    arcs = [np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]) for pts in polylines]
+    arcs = [arc_length(pts) for pts in polylines]
     # far too short even after re-growing its ends: not worth a spline
     keep = [s_arc[-1] >= 0.5 * p.min_length_px for s_arc in arcs]
     cands = [(pts, s_arc) for pts, s_arc, k in zip(polylines, arcs, keep) if k]
@@ -1440,7 +1440,7 @@ def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: D
     if not polylines:
         return polylines, known, []
     h, w = m.shape
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(np.concatenate(polylines), axis=0), axis=1))])
+    arc = arc_length(np.concatenate(polylines))
     sizes = np.array([len(pl) for pl in polylines])
     first = np.cumsum(sizes) - sizes
     length = arc[first + sizes - 1] - arc[first]

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.curves import point_to_polyline
+from perception.curves import arc_length, point_to_polyline
 from perception.types import CableInstance, GripperCorrection, SideCorrection, TipEstimate
 
 
@@ -43,7 +43,7 @@ def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | N
     n = max(5, int(win / 1.5))
     u = np.linspace(0.0, f, n) if at_start else np.linspace(1.0, 1.0 - f, n)
     p = instance.sample(u)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    s = arc_length(p)
     if s[-1] < 1e-6:
         return p[0], np.array([1.0, 0.0])
     deg = 2 if n >= 6 and s[-1] > 4.0 else 1

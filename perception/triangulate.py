@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from perception.curves import arc_length
 from perception.types import CableInstance, Shape3D, Triangulation
 
 
@@ -470,7 +471,7 @@ def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, 
                               f"{max_residual_m * 1000:.1f} mm (different cables in the views?)")
     # Parameterise the samples by their own 3D arc length before the final fit.
     gp = pts[good]
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(gp, axis=0), axis=1))])
+    s = arc_length(gp)
     u3 = s / max(s[-1], 1e-12)
     knots, q = fit_bspline_3d(gp, u3, n_ctrl)
     from scipy.interpolate import BSpline
