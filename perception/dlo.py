@@ -632,10 +632,10 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     # radius (along a cable it is flat, so this adds nothing at the middle).
     dt_r = cv2.dilate(dt, np.ones((5, 5), np.uint8)) if half else dt
     polylines = _cut_at_frame_turns(polylines, m, dt_r, p)
-    polylines = _bridge_gaps(polylines, dt, dt_r, p, deadline)
+    polylines, ends = _bridge_gaps(polylines, dt, dt_r, p, deadline)
     walked = [0.0] * len(polylines)  # px each path gained by walking on past the mask
     if rgb is not None:
-        polylines, walked = _follow_the_photo(polylines, rgb, m, dt_r, p, deadline)
+        polylines, walked = _follow_the_photo(polylines, ends, rgb, m, dt_r, p, deadline)
     paths_r, walked = _trim_and_regrow(polylines, walked, m, dt_r, p, deadline)
     edge_r: list[float | None] = [None] * len(paths_r)
     if p.subpixel:
@@ -928,18 +928,17 @@ def _chain(segs: _Segments, alive: list[bool], partner: dict) -> list[np.ndarray
     return polylines
 
 
-def _follow_the_photo(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, dt_r: np.ndarray,
-                      p: DloParams, deadline: float) -> tuple[list[np.ndarray], list[float]]:
+def _follow_the_photo(polylines: list[np.ndarray], known: tuple, rgb: np.ndarray, m: np.ndarray,
+                      dt_r: np.ndarray, p: DloParams, deadline: float) -> tuple[list[np.ndarray], list[float]]:
     """Gaps the photo shows a cable across are bridged; then every end walks on along what the photo still
-    shows, and the ends that walked up to another piece are bridged to it. Returns the paths and the px each
-    gained by walking past the mask."""
+    shows, and the ends that walked up to another piece are bridged to it. known: the paths' `_path_ends`.
+    Returns the paths and the px each gained by walking past the mask."""
     walked = [0.0] * len(polylines)
-    known = None
     if p.evidence_gap_px > 0:
-        polylines, known, _ = _bridge_by_evidence(polylines, rgb, dt_r, p, deadline)
+        polylines, known, _ = _bridge_by_evidence(polylines, rgb, dt_r, p, deadline, known)
         walked = [0.0] * len(polylines)
     if p.walk_max_px > 0 and polylines:
-        before = known or _path_ends(polylines, dt_r)
+        before = known
         polylines, known, walked = _walk_ends(polylines, rgb, m, p, deadline, before)
         moved = np.abs(known[0] - before[0]).sum(axis=1) > 0
         if p.evidence_gap_px > 0 and moved.any():
@@ -1250,13 +1249,14 @@ def _cut_at_frame_turns(polylines: list[np.ndarray], m: np.ndarray, dt_r: np.nda
 
 
 def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, dt_r: np.ndarray, p: DloParams,
-                 deadline: float) -> list[np.ndarray]:
+                 deadline: float) -> tuple[list[np.ndarray], tuple]:
     """Join free ends of different paths that face each other across a small gap (greedy, cheapest first).
 
     dt: the mask's distance transform (where it is 0 the gap is empty); dt_r: the one the radii are read from.
+    Returns the paths and their `_path_ends` (for the stages after it).
     """
     if len(polylines) < 2:
-        return polylines
+        return polylines, _path_ends(polylines, dt_r)
     cos_max = np.cos(np.radians(p.gap_max_angle_deg))
     lines: list[np.ndarray | None] = list(polylines)
 
@@ -1303,7 +1303,7 @@ def _bridge_gaps(polylines: list[np.ndarray], dt: np.ndarray, dt_r: np.ndarray, 
         lines[lb] = None
         del ends[lb]
         ends[la] = _end_records(lines, [la], dt_r)[la]
-    return [pl for pl in lines if pl is not None]
+    return _alive_with_ends(lines, ends)
 
 
 def _hermite(a: np.ndarray, da: np.ndarray, b: np.ndarray, db: np.ndarray, step: float = 2.0) -> np.ndarray:
@@ -1334,6 +1334,15 @@ def _end_records(lines: list, lis: list[int], dt_r: np.ndarray, info: tuple | No
     pos, dirs, rs = info if info is not None else _path_ends([lines[li] for li in lis], dt_r)
     return {li: [(li, s, pos[2 * k + (not s)], dirs[2 * k + (not s)], float(rs[k])) for s in (True, False)]
             for k, li in enumerate(lis)}
+
+
+def _alive_with_ends(lines: list[np.ndarray | None], ends: dict[int, list[tuple]]) -> tuple[list[np.ndarray], tuple]:
+    """The paths left after joins (None: joined into another) and their ends in `_path_ends`' form."""
+    alive = [li for li, pl in enumerate(lines) if pl is not None]
+    info = (np.array([ends[li][s][2] for li in alive for s in (0, 1)]).reshape(-1, 2),
+            np.array([ends[li][s][3] for li in alive for s in (0, 1)]).reshape(-1, 2),
+            np.array([ends[li][0][4] for li in alive], float))
+    return [lines[li] for li in alive], info
 
 
 def _flat_ends(ends: dict[int, list[tuple]]) -> tuple[list[tuple], np.ndarray, np.ndarray, np.ndarray]:
@@ -1418,10 +1427,8 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
             break
         if not joined:
             break
-    alive = [li for li, pl in enumerate(lines) if pl is not None]
-    info = (np.array([ends[li][s][2] for li in alive for s in (0, 1)]),
-            np.array([ends[li][s][3] for li in alive for s in (0, 1)]), np.array([ends[li][0][4] for li in alive]))
-    return [lines[li] for li in alive], info, [walked[li] for li in alive]
+    alive, info = _alive_with_ends(lines, ends)
+    return alive, info, [walked[li] for li, pl in enumerate(lines) if pl is not None]
 
 
 def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: DloParams, deadline: float,
