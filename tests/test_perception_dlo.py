@@ -930,13 +930,13 @@ def test_auto_keeps_the_result_with_fewer_loose_ends_per_px():
 def test_a_path_end_reads_its_radius_where_the_path_lies_on_the_mask():
     # A path 40 px along a 9 px band, then 100 px across bare background (a bridge or a walk): its ends carry
     # the band's radius, as its instance does, not the 0 of the larger part off the mask.
-    from perception.dlo import _path_ends
+    from perception._path_joins import path_ends
 
     m = np.zeros((200, 300), np.uint8)
     cv2.line(m, (20, 100), (60, 100), 255, 9)
     dt = cv2.distanceTransform(m, cv2.DIST_L2, 3)
     path = np.stack([np.arange(20, 161, dtype=float), np.full(141, 100.0)], 1)
-    _, _, radii = _path_ends([path], dt)
+    _, _, radii = path_ends([path], dt)
     assert 4.0 <= radii[0] <= 6.0  # (the distance transform at the centre of a 9 px band: 5.7)
 
 
