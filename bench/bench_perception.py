@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import copy
 import glob
 import os
 import sys
@@ -713,11 +714,18 @@ def bench_speed(segmenter, allocator, limit=30):
     # The CLI's default first, before any torch call: the network's idle OpenMP threads keep spinning for a
     # while after one and slow the numpy work down.
     rows += pipeline_rows("classical", "—", method="classical")
-    for threads in (1, 2):
-        torch.set_num_threads(threads)
-        for _ in range(2):  # warm-up
-            perceive_dlo(items[0][1], segmenter=segmenter)
-        rows += pipeline_rows("learned", threads, segmenter=segmenter)
+    # The learned segmenter as given (the shipped configuration reads each photo and its mirror), and in one
+    # pass, each at 1 and 2 torch threads.
+    one_pass = copy.copy(segmenter)
+    one_pass.mirrors = ()
+    for name, seg in (("learned", segmenter), ("one-pass learned", one_pass)):
+        if name != "learned" and not segmenter.mirrors:
+            continue  # one pass already
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            for _ in range(2):  # warm-up
+                perceive_dlo(items[0][1], segmenter=seg)
+            rows += pipeline_rows(name, threads, segmenter=seg)
     torch.set_num_threads(1)
     # auto (the CLI's default): classical alone where its cables explain its foreground (most dev photos);
     # elsewhere both segmenters run and both are paid (most procedural scenes)
@@ -727,7 +735,8 @@ def bench_speed(segmenter, allocator, limit=30):
         rows.append((f"full pipeline (auto, {label})", 1, [r.elapsed_ms["total"] for r in results]))
     load = os.getloadavg()[0]
     t = Table(title=f"speed per 640×480 photo ({len(items)} photos, {os.cpu_count()} CPU cores, "
-                    f"load average {load:.1f} at the end of the run; {allocator})")
+                    f"load average {load:.1f} at the end of the run; {allocator}; the learned segmenter's "
+                    f"mirrors: {''.join(segmenter.mirrors) or 'none'})")
     for c in ("stage", "torch threads", "median ms", "mean ms", "95th pct ms"):
         t.add_column(c)
     for label, threads, v in rows:
@@ -861,6 +870,9 @@ def main():
     ap.add_argument("--geometry-mask", choices=["learned", "classical", "truth", "all"], default="all",
                     help="masks for the shape3d and tip parts (truth = the exact rendered mask: geometry alone)")
     ap.add_argument("--overlays", default=None, help="also write overlay PNGs of a few real photos to this folder")
+    ap.add_argument("--mirrors", default="v",
+                    help="the mirrors the learned segmenter also reads each image in: h, v, hv, or none for one pass "
+                         "(LearnedSegmenter(mirrors=…))")
     ap.add_argument("--malloc-defaults", action="store_true",
                     help="time under glibc's own allocator settings, not the ones `cell` applies (cell/runtime.py)")
     args = ap.parse_args()
@@ -874,7 +886,7 @@ def main():
     from models.weights import load_segmenter
 
     model, meta = load_segmenter(args.weights)
-    learned = LearnedSegmenter(model)
+    learned = LearnedSegmenter(model, mirrors=() if args.mirrors == "none" else tuple(args.mirrors))
     console.print(f"segmenter weights: epoch {meta.get('epoch')}, val IoU {meta.get('val_iou')}, "
                   f"command: {meta.get('command')}")
     # name → the segmenter object perceive_dlo gets; the name is its method (auto: classical, else learned)

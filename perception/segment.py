@@ -230,6 +230,9 @@ def _borders_at_full_resolution(rgb: np.ndarray, mask: np.ndarray, background_la
     return out.reshape(h, w)
 
 
+_MIRROR_DIMS = {"h": (-1,), "v": (-2,)}  # N×C×H×W dims that mirror an image left to right / top to bottom
+
+
 class LearnedSegmenter:
     """The trained CableUNet as a callable: `LearnedSegmenter()(rgb) → SegmentationResult`.
 
@@ -241,11 +244,17 @@ class LearnedSegmenter:
     640×480 photo of a cell holds. `scales=(1.0, 0.5)` adds a half-resolution pass (+25 % compute) that
     catches flat cables wider than that (close-ups) but widens every mask: on held-out procedural scenes and
     sim frames the pooled IoU drops from 0.69 / 0.74 to 0.53 / 0.47 with it (docs/perception.md).
+    mirrors: the image is also read mirrored — "h" left to right, "v" top to bottom, one pass each, in one batch
+    with the image — and the logits, each mirrored back, are averaged (test-time augmentation: the network's
+    errors differ between an image and its mirror, a cable does not). By default top to bottom: on the real dev
+    photos the learned pipeline's instance F1 0.808 → 0.846, on held-out procedural scenes its count accuracy
+    0.383 → 0.567, for twice the network's time (docs/perception.md, Segmentation); `mirrors=()` is one pass.
     The model is passed in (no global state); loading the default weights happens once per instance.
     """
 
     def __init__(self, model: Any = None, work_side: int = 320, threshold: float = 0.5, threads: int | None = None,
-                 min_area_px: int = 40, scales: tuple[float, ...] = (1.0,), low_threshold: float = 0.3):
+                 min_area_px: int = 40, scales: tuple[float, ...] = (1.0,), low_threshold: float = 0.3,
+                 mirrors: tuple[str, ...] = ("v",)):
         import torch
 
         if model is None:
@@ -262,6 +271,10 @@ class LearnedSegmenter:
         self.low_threshold = min(float(low_threshold), self.threshold)
         self.min_area_px = int(min_area_px)
         self.scales = tuple(float(f) for f in scales)
+        bad = [m for m in mirrors if m not in _MIRROR_DIMS]
+        if bad:
+            raise ValueError(f"mirrors: {bad[0]!r} is not a mirror (use 'h' or 'v')")
+        self.mirrors = tuple(mirrors)
         if threads:
             torch.set_num_threads(int(threads))
 
@@ -283,9 +296,14 @@ class LearnedSegmenter:
             small = cv2.resize(rgb, (sw, sh), interpolation=cv2.INTER_AREA)
             # H×W×3 viewed as N×C×H×W is channels-last already (the layout of the weights); this keeps it so.
             x = torch.from_numpy(np.ascontiguousarray(small)).permute(2, 0, 1)[None].float().div_(255.0)
+            if self.mirrors:
+                x = torch.cat([x] + [x.flip(_MIRROR_DIMS[m]) for m in self.mirrors])
             x = x.contiguous(memory_format=torch.channels_last)
             with torch.inference_mode():
-                logits = self.model(x)[0, 0].numpy()
+                out = self.model(x)[:, 0]
+                for k, m in enumerate(self.mirrors, start=1):
+                    out[0] += out[k].flip(_MIRROR_DIMS[m])  # (H×W: the same dims from the end)
+                logits = (out[0] / (1 + len(self.mirrors))).numpy()
             p_small = (1.0 / (1.0 + np.exp(-logits))).astype(np.float32)
             if base is None:
                 base = p_small

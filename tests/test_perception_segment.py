@@ -5,6 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+import torch
 
 from models.synth import sample_for_index
 from models.unet import CableUNet
@@ -199,8 +200,9 @@ def test_hysteresis_keeps_a_faint_stretch_of_a_cable_and_drops_a_faint_line_on_i
     prob[150:153, 20:300] = 0.4  # a faint line touching nothing strong (texture, a seam)
     rgb = np.full((480, 640, 3), 200, np.uint8)
     rgb[::7] = 90  # not blank: check_image would refuse a constant image
-    one_threshold = LearnedSegmenter(model=_fixed_probability(prob), low_threshold=0.5)(rgb)
-    hysteresis = LearnedSegmenter(model=_fixed_probability(prob), low_threshold=0.3)(rgb)
+    # (one pass: a fixed map is not a network reading the image, and its mirror would move the map)
+    one_threshold = LearnedSegmenter(model=_fixed_probability(prob), low_threshold=0.5, mirrors=())(rgb)
+    hysteresis = LearnedSegmenter(model=_fixed_probability(prob), low_threshold=0.3, mirrors=())(rgb)
     assert one_threshold.ok and hysteresis.ok
     n_one, _ = cv2.connectedComponents(one_threshold.mask, connectivity=8)
     n_hys, _ = cv2.connectedComponents(hysteresis.mask, connectivity=8)
@@ -209,6 +211,45 @@ def test_hysteresis_keeps_a_faint_stretch_of_a_cable_and_drops_a_faint_line_on_i
     assert hysteresis.mask[122, 320] == 255  # the pale stretch (row 61, column 160 at the working scale)
     assert not hysteresis.mask[290:320].any()  # the faint line alone is not foreground
 
+
+
+class _RedIsCable(torch.nn.Module):
+    """A network that reads every pixel on its own (red → cable): an image's mirror gives the mirrored logits."""
+
+    def forward(self, x):
+        return 40.0 * (x[:, :1] - x[:, 1:2] - 0.3)
+
+
+class _TopHalfIsCable(torch.nn.Module):
+    """A network that does not read the image at all: the top half of any input is cable, the bottom half not."""
+
+    def forward(self, x):
+        logits = torch.full_like(x[:, :1], -4.0)
+        logits[..., : x.shape[-2] // 2, :] = 4.0
+        return logits
+
+
+def test_mirrored_passes_are_mirrored_back_before_they_are_averaged():
+    rgb = np.full((480, 640, 3), 90, np.uint8)
+    cv2.line(rgb, (40, 60), (600, 400), (230, 40, 40), 9)  # a red cable from top left to bottom right
+    cv2.line(rgb, (100, 420), (300, 420), (40, 200, 40), 9)  # a green one: not cable for this network
+    one = LearnedSegmenter(model=_RedIsCable(), mirrors=())(rgb)
+    for mirrors in (("v",), ("h",), ("h", "v")):
+        both = LearnedSegmenter(model=_RedIsCable(), mirrors=mirrors)(rgb)
+        # The red cable where it is, not also where its mirror image would be (a pass left mirrored would put
+        # half its logit on the other diagonal).
+        assert _iou(both.mask, one.mask > 0) > 0.98, mirrors
+        assert both.mask[420, 500] == 0 and both.mask[60, 600] == 0
+    # A mirror top to bottom meets the other half of the view; one left to right the same half.
+    top = np.zeros((480, 640), bool)
+    top[:240] = True
+    assert _iou(LearnedSegmenter(model=_TopHalfIsCable(), mirrors=("h",))(rgb).mask, top) > 0.95
+    assert not LearnedSegmenter(model=_TopHalfIsCable(), mirrors=("v",))(rgb).mask.any()  # +4 and −4: 0.5, not above
+
+
+def test_a_mirror_that_is_not_h_or_v_is_refused():
+    with pytest.raises(ValueError, match="'d' is not a mirror"):
+        LearnedSegmenter(model=_RedIsCable(), mirrors=("d",))
 
 def test_the_classical_segmenter_draws_a_thin_wires_borders_at_the_photos_resolution():
     # A 3 px wire is 1.5 px wide on the half-size copy the classical segmenter reads; enlarged back, its mask is a
