@@ -239,7 +239,7 @@ class LearnedSegmenter:
     model: a `models.CableUNet` (or None → the weights shipped with the package). work_side: the working
     resolution's longer side in px. threshold: probability for foreground; low_threshold: pixels above it are
     foreground too where they connect to pixels above `threshold` (hysteresis). threads: torch CPU threads.
-    scales: working resolutions as factors of `work_side`; the probability is the maximum over them. One pass
+    scales: working resolutions as factors of `work_side`; the probability is the maximum over them. One scale
     by default: the network is most reliable on cables 2–7 px wide at the working resolution, which is what a
     640×480 photo of a cell holds. `scales=(1.0, 0.5)` adds a half-resolution pass (+25 % compute) that
     catches flat cables wider than that (close-ups) but widens every mask: on held-out procedural scenes and
