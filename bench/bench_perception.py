@@ -714,13 +714,14 @@ def bench_speed(segmenter, allocator, limit=30):
     # The CLI's default first, before any torch call: the network's idle OpenMP threads keep spinning for a
     # while after one and slow the numpy work down.
     rows += pipeline_rows("classical", "—", method="classical")
-    # The learned segmenter as given (the shipped configuration reads each photo and its mirror), and in one
-    # pass, each at 1 and 2 torch threads.
-    one_pass = copy.copy(segmenter)
-    one_pass.mirrors = ()
-    for name, seg in (("learned", segmenter), ("one-pass learned", one_pass)):
-        if name != "learned" and not segmenter.mirrors:
-            continue  # one pass already
+    # The learned segmenter as given (the shipped configuration reads each photo and its mirror) and, where it
+    # has mirrors, in one pass too (the same loaded network, mirrors off), each at 1 and 2 torch threads.
+    variants = [("learned", segmenter)]
+    if segmenter.mirrors:
+        one_pass = copy.copy(segmenter)
+        one_pass.mirrors = ()
+        variants.append(("one-pass learned", one_pass))
+    for name, seg in variants:
         for threads in (1, 2):
             torch.set_num_threads(threads)
             for _ in range(2):  # warm-up
