@@ -871,9 +871,9 @@ def main():
     ap.add_argument("--geometry-mask", choices=["learned", "classical", "truth", "all"], default="all",
                     help="masks for the shape3d and tip parts (truth = the exact rendered mask: geometry alone)")
     ap.add_argument("--overlays", default=None, help="also write overlay PNGs of a few real photos to this folder")
-    ap.add_argument("--mirrors", default="v",
+    ap.add_argument("--mirrors", default=None,
                     help="the mirrors the learned segmenter also reads each image in: h, v, hv, or none for one pass "
-                         "(LearnedSegmenter(mirrors=…))")
+                         "(LearnedSegmenter(mirrors=…); default: the segmenter's own)")
     ap.add_argument("--malloc-defaults", action="store_true",
                     help="time under glibc's own allocator settings, not the ones `cell` applies (cell/runtime.py)")
     args = ap.parse_args()
@@ -887,7 +887,11 @@ def main():
     from models.weights import load_segmenter
 
     model, meta = load_segmenter(args.weights)
-    learned = LearnedSegmenter(model, mirrors=() if args.mirrors == "none" else tuple(args.mirrors))
+    try:
+        learned = (LearnedSegmenter(model) if args.mirrors is None
+                   else LearnedSegmenter(model, mirrors=() if args.mirrors == "none" else tuple(args.mirrors)))
+    except ValueError as e:
+        sys.exit(f"error: --mirrors {args.mirrors}: {e}")
     console.print(f"segmenter weights: epoch {meta.get('epoch')}, val IoU {meta.get('val_iou')}, "
                   f"command: {meta.get('command')}")
     # name → the segmenter object perceive_dlo gets; the name is its method (auto: classical, else learned)
