@@ -593,7 +593,7 @@ def support_mask(instances: list[CableInstance], shape: tuple[int, int], margin_
 
 def perceive_dlo(rgb: np.ndarray, segmenter: Any = None, method: str = "learned",
                  params: DloParams | None = None, auto_min_explained: float = 0.95,
-                 cable_width_px: float | None = None) -> DloResult:
+                 cable_width_px: float | None = None, auto_tie: float = 0.05) -> DloResult:
     """Image → mask (`perception.segment`) → cable instances; elapsed_ms = {segment, instances, total}.
 
     cable_width_px: the cables' width in this image's px, where it is known to be beyond what the segmenters
@@ -605,28 +605,33 @@ def perceive_dlo(rgb: np.ndarray, segmenter: Any = None, method: str = "learned"
     cables it found explain at least `auto_min_explained` of its foreground: the classical rule assumes a plain
     surface, and a textured or cluttered one shows as foreground that the instance stage rejects. Otherwise
     the learned one runs too, and of the two results the one with fewer loose ends per px of cable is kept
-    (`loose_ends_per_px`; the classical one on a tie): a real cable ends at the frame or at its tip, while a
+    (`loose_ends_per_px`; the classical one on a tie, and within `auto_tie` of one: the same cables, measured
+    a few px longer or shorter by the two segmenters, are no evidence for either): a real cable ends at the frame or at its tip, while a
     segmentation that breaks cables into pieces, or takes grain and clutter for cables, leaves ends all over
     the view. A classical result with no cable stands (the network finds "cables" in pure noise); so does it
     when the learned result has none. `result.segmenter` says which was kept.
     """
+    auto = (auto_min_explained, auto_tie)
     if cable_width_px is not None:
-        return _perceive_wide(rgb, segmenter, method, params, auto_min_explained, cable_width_px)
-    return _perceive_by(rgb, segmenter, method, params, auto_min_explained)
+        return _perceive_wide(rgb, segmenter, method, params, auto, cable_width_px)
+    return _perceive_by(rgb, segmenter, method, params, auto)
 
 
 def _perceive_by(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None,
-                 auto_min_explained: float, as_crop: bool = False) -> DloResult:
-    """`perceive_dlo` of the image as it is (`as_crop`: see `perception.segment.segment`)."""
+                 auto: tuple[float, float], as_crop: bool = False) -> DloResult:
+    """`perceive_dlo` of the image as it is (`as_crop`: see `perception.segment.segment`; `auto`: its
+    auto_min_explained and auto_tie)."""
     if method != "auto":
         res, _ = _perceive(rgb, segmenter, method, params, as_crop)
         return res
+    min_explained, tie = auto
     first, explained = _perceive(rgb, None, "classical", params, as_crop)
-    if not first.ok or explained >= auto_min_explained:
+    if not first.ok or explained >= min_explained:
         return first
     second, _ = _perceive(rgb, segmenter, "learned", params, as_crop)
     shape = rgb.shape[:2]
-    better = second.ok and loose_ends_per_px(second.instances, shape) < loose_ends_per_px(first.instances, shape)
+    better = second.ok and (loose_ends_per_px(second.instances, shape)
+                            < (1.0 - tie) * loose_ends_per_px(first.instances, shape))
     kept = second if better else first
     kept.elapsed_ms = {k: first.elapsed_ms.get(k, 0.0) + second.elapsed_ms.get(k, 0.0)
                        for k in ("segment", "instances", "total")}
@@ -634,7 +639,7 @@ def _perceive_by(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams
 
 
 def _perceive_wide(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | None,
-                   auto_min_explained: float, cable_width_px: float) -> DloResult:
+                   auto: tuple[float, float], cable_width_px: float) -> DloResult:
     """`perceive_dlo` of an image whose cables are `cable_width_px` wide: resized so that they are
     `REFERENCE_CABLE_WIDTH_PX` wide, where they are wider than that in a 640×480 view of the scene."""
     from perception.segment import check_image, resize_mask
@@ -643,7 +648,7 @@ def _perceive_wide(rgb: np.ndarray, segmenter: Any, method: str, params: DloPara
         return DloResult.failure(f"cable width must be a positive number of px, not {cable_width_px}")
     h, w = rgb.shape[:2] if check_image(rgb) is None else (0, 0)
     if not h or cable_width_px * REFERENCE_SIDE_PX / max(h, w) <= REFERENCE_CABLE_WIDTH_PX:
-        return _perceive_by(rgb, segmenter, method, params, auto_min_explained)  # (a bad image: its failure)
+        return _perceive_by(rgb, segmenter, method, params, auto)  # (a bad image: its failure)
     t0 = time.perf_counter()
     f = REFERENCE_CABLE_WIDTH_PX / cable_width_px
     size = (max(16, int(round(w * f))), max(16, int(round(h * f))))
@@ -651,8 +656,8 @@ def _perceive_wide(rgb: np.ndarray, segmenter: Any, method: str, params: DloPara
     resizing = time.perf_counter() - t0
     # The resized image is smaller than the reference view, and its px are that view's px (cables as wide):
     # it is read as a cut from such a view, every size as it is, not as a coarser view of the whole scene.
-    res = _perceive_by(small, segmenter, method, replace(params or DloParams(), reference_side_px=0.0),
-                       auto_min_explained, as_crop=True)
+    res = _perceive_by(small, segmenter, method, replace(params or DloParams(), reference_side_px=0.0), auto,
+                       as_crop=True)
     t1 = time.perf_counter()
     _scale_instances(res.instances, w / size[0], h / size[1])
     if res.mask is not None:

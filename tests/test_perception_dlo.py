@@ -916,6 +916,17 @@ def test_auto_keeps_the_result_with_fewer_loose_ends_per_px():
     for mask in (_table_cables_mask(320.0), _table_cables_mask()):
         kept = perceive_dlo(plain, segmenter=returns(mask), method="auto", auto_min_explained=1.01)
         assert kept.segmenter == "classical" and len(kept.instances) == 2
+    # A network that sees the same two cables 2 % longer (its mask runs on 10 px past their ends) has fewer
+    # loose ends per px by that much: a tie within auto_tie, which the classical result wins.
+    t = np.linspace(0.0, 1.02, 306)
+    longer = np.zeros((480, 640), np.uint8)
+    for k in range(2):
+        pts = np.stack([60 + 520 * t, 150 + 180 * k + 60 * np.sin(2 * np.pi * t + k)], axis=1)
+        cv2.polylines(longer, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], False, 255, 9)
+    kept = perceive_dlo(plain, segmenter=returns(longer), method="auto", auto_min_explained=1.01)
+    assert kept.segmenter == "classical"
+    assert perceive_dlo(plain, segmenter=returns(longer), method="auto", auto_min_explained=1.01,
+                        auto_tie=0.0).segmenter == "learned"
     # On grain the classical result adds pieces of it (ends all over the view): the whole cables win.
     grained = table_scene(150)
     classical = perceive_dlo(grained, method="classical")
