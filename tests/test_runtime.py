@@ -8,8 +8,6 @@ import sys
 import textwrap
 from pathlib import Path
 
-import pytest
-
 from cell.runtime import keep_arrays_on_heap
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,8 +38,8 @@ def _faults(prelude: str) -> int:
     return int(out.split()[-1])
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt: Linux only")
 def test_image_sized_arrays_stop_faulting_once_kept_on_the_heap_and_the_cell_command_does_so():
+    # (glibc's behaviour: the project runs on Debian, README; off glibc nothing is set, the test below)
     plain = _faults("plain")
     assert plain > 5000  # 50 × two 1.2 MB arrays, each served from fresh pages
     assert _faults("tuned") < plain / 10
@@ -50,4 +48,9 @@ def test_image_sized_arrays_stop_faulting_once_kept_on_the_heap_and_the_cell_com
 
 def test_a_setting_from_the_environment_wins(monkeypatch):
     monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "131072")
+    assert keep_arrays_on_heap() is False
+
+
+def test_off_linux_nothing_is_set(monkeypatch):
+    monkeypatch.setattr(sys, "platform", "darwin")
     assert keep_arrays_on_heap() is False
