@@ -6,9 +6,10 @@ import cv2
 import numpy as np
 
 
-def table_curves() -> list[np.ndarray]:
-    """The centrelines (N×2 px) of `table_scene`'s two cables, 9 px wide."""
-    t = np.linspace(0, 1, 300)
+def table_curves(t_end: float = 1.0) -> list[np.ndarray]:
+    """The centrelines (N×2 px) of `table_scene`'s two cables, 9 px wide; `t_end` > 1: the same curves run on
+    past the cables' ends (a segmenter that sees them longer)."""
+    t = np.linspace(0, t_end, int(round(300 * t_end)))
     return [np.stack([60 + 520 * t, 150 + 180 * k + 60 * np.sin(2 * np.pi * t + k)], axis=1) for k in range(2)]
 
 

@@ -877,10 +877,10 @@ def test_cables_wider_than_the_segmenters_are_made_for_are_read_at_their_width()
     assert not perceive_dlo(None, method="classical", cable_width_px=36).ok
 
 
-def _table_cables_mask(x_end: float = 580.0) -> np.ndarray:
-    """The mask of `table_scene`'s two cables, from x = 60 to `x_end`."""
+def _table_cables_mask(x_end: float = 580.0, t_end: float = 1.0) -> np.ndarray:
+    """The mask of `table_scene`'s two cables, from x = 60 to `x_end` (and on past their ends, `table_curves`)."""
     mask = np.zeros((480, 640), np.uint8)
-    for pts in table_curves():
+    for pts in table_curves(t_end):
         pts = pts[pts[:, 0] <= x_end]
         cv2.polylines(mask, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], False, 255, 9)
     return mask
@@ -918,11 +918,7 @@ def test_auto_keeps_the_result_with_fewer_loose_ends_per_px():
         assert kept.segmenter == "classical" and len(kept.instances) == 2
     # A network that sees the same two cables 2 % longer (its mask runs on 10 px past their ends) has fewer
     # loose ends per px by that much: a tie within auto_tie, which the classical result wins.
-    t = np.linspace(0.0, 1.02, 306)
-    longer = np.zeros((480, 640), np.uint8)
-    for k in range(2):
-        pts = np.stack([60 + 520 * t, 150 + 180 * k + 60 * np.sin(2 * np.pi * t + k)], axis=1)
-        cv2.polylines(longer, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], False, 255, 9)
+    longer = _table_cables_mask(x_end=640.0, t_end=1.02)
     kept = perceive_dlo(plain, segmenter=returns(longer), method="auto", auto_min_explained=1.01)
     assert kept.segmenter == "classical"
     assert perceive_dlo(plain, segmenter=returns(longer), method="auto", auto_min_explained=1.01,
