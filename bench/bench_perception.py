@@ -922,7 +922,7 @@ def main():
     if args.part in ("all", "scan"):
         bench_scan()
     if args.part in ("all", "speed"):
-        bench_speed(learned, allocator="glibc's allocator defaults" if args.malloc_defaults else "cell's allocator settings")
+        bench_speed(learned, "glibc's allocator defaults" if args.malloc_defaults else "cell's allocator settings")
     if args.overlays:
         write_overlays(learned, args.overlays)
 

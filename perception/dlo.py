@@ -606,9 +606,9 @@ def perceive_dlo(rgb: np.ndarray, segmenter: Any = None, method: str = "learned"
     surface, and a textured or cluttered one shows as foreground that the instance stage rejects. Otherwise
     the learned one runs too, and of the two results the one with fewer loose ends per px of cable is kept
     (`loose_ends_per_px`; the classical one on a tie, and within `auto_tie` of one: the same cables, measured
-    a few px longer or shorter by the two segmenters, are no evidence for either): a real cable ends at the frame or at its tip, while a
-    segmentation that breaks cables into pieces, or takes grain and clutter for cables, leaves ends all over
-    the view. A classical result with no cable stands (the network finds "cables" in pure noise); so does it
+    a few px longer or shorter by the two segmenters, are no evidence for either): a real cable ends at the
+    frame or at its tip, while a segmentation that breaks cables into pieces, or takes grain and clutter for
+    cables, leaves ends all over the view. A classical result with no cable stands (the network finds "cables" in pure noise); so does it
     when the learned result has none. `result.segmenter` says which was kept.
     """
     auto = (auto_min_explained, auto_tie)

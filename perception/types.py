@@ -20,7 +20,6 @@ REFERENCE_SIDE_PX = 640.0
 REFERENCE_CABLE_WIDTH_PX = 10.0
 
 
-
 class TimeBudgetExceeded(Exception):
     """Raised inside the instance stage once its time budget (`DloParams.time_budget_ms`) is spent;
     `extract_instances` turns it into a result with ok=False and a reason, so no caller ever sees it."""
