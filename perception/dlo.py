@@ -148,6 +148,15 @@ def _as_bool(mask: np.ndarray) -> np.ndarray:
     return mask > 127 if mask.dtype == np.uint8 else mask.astype(bool)
 
 
+def clear_of_mask(mask: np.ndarray, point: np.ndarray, reach_px: int = 2) -> bool:
+    """Whether no mask pixel lies within `reach_px` (a square) of `point` (x, y px): an end that walked on past
+    the mask along the photo (`follow_the_photo`, at least `walk_min_points` steps), not one that sits on the
+    mask's edge and rounds off it."""
+    x, y = int(round(float(point[0]))), int(round(float(point[1])))
+    patch = mask[max(0, y - reach_px):max(0, y + reach_px + 1), max(0, x - reach_px):max(0, x + reach_px + 1)]
+    return not np.any(patch)
+
+
 def _extend_to_mask_edges(p: np.ndarray, d: np.ndarray, m: np.ndarray, max_len: np.ndarray) -> np.ndarray:
     """From each point p[i] (k×2) march along unit d[i] in 0.5 px steps while inside mask m, up to max_len[i]
     px; the last inside point of each (p[i] itself when the first step is outside). All ends at once."""
@@ -470,11 +479,15 @@ def _trim_and_regrow(polylines: list[np.ndarray], walked: list[float], m: np.nda
         # The skeleton's last ~radius bends toward a corner of a square-cut end: cut it off, then re-grow the
         # end straight along the direction of the part before it, up to where the mask ends (a straight
         # segment to the new end point; the centring and the fit resample it).
+        # An end that walked on past the mask along the photo (`follow_the_photo`) has no skeleton corner: it
+        # keeps its length, which the filters still read as trimmed (a walk does not make a stub long enough).
         trim = min(r, 0.15 * length)
         if trim >= 1.0 and length > 2 * trim + 4:
-            cut = np.array([trim, length - trim])
+            on = [not clear_of_mask(m, pts[0]), not clear_of_mask(m, pts[-1])]
+            cand_walked[len(paths_r)] += trim * (2 - sum(on))
+            cut = np.array([trim if on[0] else 0.0, length - trim if on[1] else length])
             ends = np.stack([np.interp(cut, s_arc, pts[:, 0]), np.interp(cut, s_arc, pts[:, 1])], axis=1)
-            pts = np.concatenate([ends[:1], pts[(s_arc > trim) & (s_arc < length - trim)], ends[1:]])
+            pts = np.concatenate([ends[:1], pts[(s_arc > cut[0]) & (s_arc < cut[1])], ends[1:]])
         paths_r.append((pts, r))
     radii = np.array([r for _, r in paths_r])
     dirs = end_directions([pts for pts, _ in paths_r for _ in (0, 1)], [True, False] * len(paths_r), skip=0.0,

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from perception.curves import arc_length, point_to_polyline
+from perception.dlo import clear_of_mask
 from perception.types import CableInstance, GripperCorrection, SideCorrection, TipEstimate
 
 
@@ -36,6 +37,8 @@ def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | N
     arc length) to the spline's last `tangent_window_px` px (default max(12, 6·radius)). With the cable's
     `mask` (H×W, nonzero = cable, the mask the instance came from): `fit_end_to_mask` refines both from the
     mask's pixels — the spline near an end is the instance stage's extrapolation, the mask is the measurement.
+    An end clear of the mask (walked on along the photo by the instance stage) keeps the fit's line and
+    direction and the walk's length.
     """
     win = tangent_window_px if tangent_window_px is not None else max(12.0, 6.0 * instance.radius_px)
     L = max(instance.length_px, 1e-6)
@@ -57,7 +60,14 @@ def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | N
     if mask is not None:
         fit = fit_end_to_mask(mask, p0, d0, instance.radius_px, centreline=instance.points, max_window_px=0.6 * L)
         if fit is not None:
-            return fit
+            tip, direction = fit
+            ahead = float((p0 - tip) @ direction)
+            if ahead > 0.0 and clear_of_mask(mask, p0):
+                # The end lies past the mask: the instance stage walked on along the photo where the segmenter
+                # lost the wire's last millimetres (`perception.dlo`, `follow_the_photo`). The mask still gives
+                # the direction and the line; the walk says how far the wire goes along it.
+                tip = tip + ahead * direction
+            return tip, direction
     return p0, d0
 
 

@@ -235,11 +235,11 @@ def test_a_gap_across_a_bend_is_bridged_where_the_ends_meet_the_chord_at_35_degr
 
 def test_an_end_the_segmenter_lost_is_followed_on_the_photo_as_far_as_the_cable_goes():
     # The mask stops 80 px short of the cable's real end (its last stretch pale in the segmenter's eyes);
-    # the photo shows the cable to its end, and beyond it only the surface.
+    # the photo shows the cable, cut square, to its end, and beyond it only the surface.
     curve = _curve("arc")
     rgb = np.full((480, 640, 3), (200, 190, 170), np.uint8)
-    cv2.polylines(rgb, [np.round(curve * 16).astype(np.int32).reshape(-1, 1, 2)], False, (60, 140, 60), 9,
-                  cv2.LINE_AA, 4)
+    rgb[_draw([curve]) > 0] = (60, 140, 60)
+    rgb = cv2.GaussianBlur(rgb, (0, 0), 0.7)
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
     seen = curve[arc <= arc[-1] - 80]
     mask = _draw([seen])
@@ -248,14 +248,17 @@ def test_an_end_the_segmenter_lost_is_followed_on_the_photo_as_far_as_the_cable_
     res = extract_instances(mask, rgb)
     assert res.ok and len(res.instances) == 1
     inst = res.instances[0]
-    assert np.linalg.norm(inst.endpoints - curve[-1], axis=1).min() < 6.0  # the real end, not the mask's
+    # The real end, not the mask's: a walked end keeps its length (it has no skeleton corner to trim).
+    tangent = (curve[-1] - curve[-5]) / np.linalg.norm(curve[-1] - curve[-5])
+    walked_end = inst.endpoints[np.argmin(np.linalg.norm(inst.endpoints - curve[-1], axis=1))]
+    assert abs((walked_end - curve[-1]) @ tangent) < 2.5
+    assert np.linalg.norm(walked_end - curve[-1]) < 4.0
     assert np.linalg.norm(inst.endpoints - curve[0], axis=1).min() < 6.0  # the other end did not walk on
     assert _dist_to_curve(inst.points, curve).max() < 3.0
     assert inst.length_px == pytest.approx(arc[-1], rel=0.03)
     # Where the mask stops at the cable's real end and a line of another colour goes on (a ridge of a textured
     # surface, a seam), the walk does not follow it.
     done = _draw([curve])
-    tangent = (curve[-1] - curve[-5]) / np.linalg.norm(curve[-1] - curve[-5])
     ridge = curve[-1] + np.arange(0, 90.0)[:, None] * tangent  # straight on from the tip
     textured = rgb.copy()
     cv2.polylines(textured, [np.round(ridge[3:] * 16).astype(np.int32).reshape(-1, 1, 2)], False, (110, 70, 40), 5,

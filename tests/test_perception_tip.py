@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
+from perception.dlo import extract_instances
 from perception.tip import (
     fit_end_to_mask,
     grasped_instance,
@@ -151,6 +152,30 @@ def test_tip_fitted_to_the_mask_recovers_a_curved_ends_direction(end_deg):
     assert np.linalg.norm(p - true_tip) < 0.8
     tip = select_tip([inst], toward=true_dir, mask=mask)
     np.testing.assert_allclose(tip.direction_px, d, atol=1e-9)
+
+
+def test_a_tip_the_segmenter_lost_is_taken_where_the_photo_ends_with_the_masks_direction():
+    # A grasped wire's stick-out (as the gripper camera sees it): the mask stops 30 px short of the cut end,
+    # the photo shows the wire to its end. The instance stage walks on along the photo; the tip fitted to the
+    # mask keeps the walk's length (before, it fell back to where the mask stopped) and the mask's direction.
+    a = np.radians(8.0)
+    true_dir = np.array([np.cos(a), np.sin(a)])
+    centre = np.array([200.0, 220.0]) + np.linspace(0.0, 220.0, 221)[:, None] * true_dir
+    true_tip = centre[-1]
+    rgb = np.full((480, 640, 3), (185, 180, 175), np.uint8)
+    rgb[_tube_mask(centre, 5.0) > 0] = (40, 60, 150)
+    rgb = cv2.GaussianBlur(rgb, (0, 0), 0.7)
+    mask = _tube_mask(centre[:-30], 5.0)
+    res = extract_instances(mask, rgb)
+    assert res.ok and len(res.instances) == 1
+    tip = select_tip(res.instances, toward=(1.0, 0.0), mask=mask)
+    assert tip.ok
+    assert np.linalg.norm(tip.point_px - true_tip) < 2.0
+    assert np.degrees(np.arccos(np.clip(tip.direction_px @ true_dir, -1, 1))) < 1.0
+    # Where the mask itself ends at the tip, the fit is the mask's, as before.
+    full = _tube_mask(centre, 5.0)
+    at_mask = select_tip(extract_instances(full, rgb).instances, toward=(1.0, 0.0), mask=full)
+    assert np.linalg.norm(at_mask.point_px - true_tip) < 1.0
 
 
 def test_mask_fit_gives_none_without_the_cable_and_select_tip_keeps_the_spline():
