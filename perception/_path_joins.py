@@ -407,6 +407,57 @@ def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: D
     return out, (end_pos, np.where(moved[:, None], heading, start_dir), rs), gained.tolist()
 
 
+def locate_ends(lines: list[np.ndarray], radii: list[float], rgb: np.ndarray, p: DloParams) -> list[np.ndarray]:
+    """The last px of each end read off the photo: from the end (at the mask's edge, or where a walk stopped),
+    straight on along its direction in 0.5 px steps up to `end_locate_px`, every point that passes the walk's
+    test (the cable's colour at its end, a contrast from both sides above walk_contrast_factor·min_contrast and
+    half the cable's own) counts, up to the first that fails; the end moves to where the contrast crosses that
+    threshold, when at least two points (1 px) counted.
+    A segmenter whose mask fades before a wire's cut end (a network's blur) loses a few px there, fewer than
+    a walk (`walk_min_points` moves of `walk_step_px`) can take back. Ends at the image's frame stay. Returns
+    the lines, each extended by a point at its moved ends (the same array where neither moved)."""
+    if not lines or p.end_locate_px <= 0:
+        return lines
+    h, w = rgb.shape[:2]
+    r = np.repeat(np.asarray(radii, float), 2)
+    at_start = np.tile([True, False], len(lines))
+    d = end_directions([pl for pl in lines for _ in (0, 1)], at_start, skip=0.0, window=np.maximum(8.0, 4 * r))
+    ends = np.array([e for pl in lines for e in (pl[0], pl[-1])])
+    nrm = np.stack([-d[:, 1], d[:, 0]], axis=1)
+    off = np.maximum(r, 4.5) + 2.0 + 2.5  # sides clear of the cable, as the walk's
+    inside = np.array([2.0, 4.0, 6.0])  # the cable's own colour and contrast, just inside its end
+    steps = np.arange(1, int(p.end_locate_px / 0.5) + 1) * 0.5
+    back = ends[:, None] - inside[None, :, None] * d[:, None]
+    ahead = ends[:, None] + steps[None, :, None] * d[:, None]
+    E, S = len(ends), len(steps)
+    contrast, _, lab = side_contrast(rgb, np.concatenate([back.reshape(-1, 2), ahead.reshape(-1, 2)]),
+                                     np.concatenate([np.repeat(nrm, 3, axis=0), np.repeat(nrm, S, axis=0)]),
+                                     np.concatenate([np.repeat(off, 3), np.repeat(off, S)]), p.min_contrast)
+    own, colour = contrast[:3 * E].reshape(E, 3), lab[:3 * E].reshape(E, 3, 3).mean(axis=1)
+    threshold = np.maximum(p.walk_contrast_factor * p.min_contrast, 0.5 * np.median(own, axis=1))
+    c_ahead, lab_ahead = contrast[3 * E:].reshape(E, S), lab[3 * E:].reshape(E, S, 3)
+    hit = (c_ahead > threshold[:, None]) & (np.linalg.norm(lab_ahead - colour[:, None], axis=-1) <= p.walk_max_colour)
+    margin = 2.0
+    in_view = ((ahead[..., 0] >= margin) & (ahead[..., 1] >= margin) & (ahead[..., 0] <= w - 1 - margin)
+               & (ahead[..., 1] <= h - 1 - margin))
+    n_hit = np.logical_and.accumulate(hit & in_view, axis=1).sum(axis=1)
+    # The end: where the contrast crosses the threshold between the last hit and the first miss (linear).
+    # One hit is the blur of an end the mask already has right: at least two (1 px) move it.
+    k = np.clip(n_hit, 1, S - 1)
+    rows = np.arange(E)
+    c0, c1 = c_ahead[rows, k - 1], c_ahead[rows, k]
+    frac = np.clip((c0 - threshold) / np.maximum(c0 - c1, 1e-6), 0.0, 1.0)
+    gain = np.where((n_hit >= 2) & in_view[:, 0], 0.5 * (n_hit + frac), 0.0)
+    out = list(lines)
+    for i, pts in enumerate(lines):
+        g0, g1 = gain[2 * i], gain[2 * i + 1]
+        if g0 > 0 or g1 > 0:
+            head = [(ends[2 * i] + g0 * d[2 * i])[None]] if g0 > 0 else []
+            tail = [(ends[2 * i + 1] + g1 * d[2 * i + 1])[None]] if g1 > 0 else []
+            out[i] = np.concatenate(head + [pts] + tail)
+    return out
+
+
 def follow_the_photo(polylines: list[np.ndarray], known: tuple, rgb: np.ndarray, m: np.ndarray,
                       dt_r: np.ndarray, p: DloParams, deadline: float) -> tuple[list[np.ndarray], list[float]]:
     """Gaps the photo shows a cable across are bridged; then every end walks on along what the photo still

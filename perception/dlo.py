@@ -29,11 +29,12 @@ The method is our own mix of the skeleton-graph family summarised in notes/dlo_m
    `knot_spacing_px` ≈ 12 px; `perception.curves`) per path,
    parameterised by arc-length fraction; points resampled every `spacing_px` along it; paths that are not
    cables are dropped (too short, a short glimpse with both ends at the frame, along the frame, no contrast
-   with the surface on both sides).
+   with the surface on both sides); with the image, the kept cables' ends are read off the photo's last px
+   (`locate_ends`: a mask that fades before a cut end) and their splines refitted.
 
 This module holds the parameters, the public functions and the order of the steps, and steps 0, 5's trim and 6;
 `perception._skeleton_graph` is steps 1–4 and the chaining of 5 (`skeleton_paths`), `perception._path_joins` the
-rest of 5 (cuts at the frame, the gap bridges, the walk), `perception._photo_sampling` what they read off the
+rest of 5 (cuts at the frame, the gap bridges, the walk) and 6's end location, `perception._photo_sampling` what they read off the
 photo.
 
 Per-path work is batched where it is many small array operations (end directions, centring, contrast, crossing
@@ -52,7 +53,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from perception._path_joins import bridge_gaps, cut_at_frame_turns, follow_the_photo
+from perception._path_joins import bridge_gaps, cut_at_frame_turns, follow_the_photo, locate_ends
 from perception._photo_sampling import contrast_support, median_along
 from perception._skeleton_graph import skeleton_paths
 from perception.curves import arc_length, end_directions, fit_spline, fit_splines, resample_polylines
@@ -103,6 +104,9 @@ class DloParams:
     walk_contrast_factor: float = 1.5  # × min_contrast
     walk_min_points: int = 4  # a walk adds nothing unless this many of its points past the mask are hits
     walk_max_colour: float = 30.0  # Lab (L weighted 0.6) from the cable's colour at its end, for a point to count
+    # With an image: each end's last px are read off the photo in 0.5 px steps, by the walk's test, up to this
+    # far past where the mask or the walk stopped (`locate_ends`; 0 = off).
+    end_locate_px: float = 12.0
     knot_spacing_px: float = 12.0  # the spline's knots are about this far apart along the cable (its smoothing)
     subpixel: bool = True  # re-centre each path between the mask's edges (`centre_on_mask`) before its fit
     half_res_min_radius_px: float = 3.0  # skeletonise at half resolution when cables are at least this thick
@@ -531,6 +535,14 @@ def _cable_instances(paths_r: list[tuple[np.ndarray, float]], walked: list[float
                                                           and inst.length_px >= p.seam_min_length_px
                                                           and _straightness_px(inst.points) < p.seam_max_rms_px)]
         instances, reported = [instances[k] for k in kept], [reported[k] for k in kept]
+    if rgb is not None and instances and p.end_locate_px > 0:
+        # The kept cables' ends, read off the photo's last px (after the checks, which read the paths as found).
+        lines = locate_ends([inst.points for inst in instances], [inst.radius_px for inst in instances], rgb, p)
+        moved = [k for k, (inst, pts) in enumerate(zip(instances, lines)) if pts is not inst.points]
+        for k, (out, tck, length) in zip(moved, fit_splines([lines[k] for k in moved], p.spacing_px,
+                                                              p.knot_spacing_px)):
+            if len(out) >= 2:
+                instances[k].points, instances[k].tck, instances[k].length_px = out, tck, length
     for inst, r in zip(instances, reported):
         inst.radius_px = r
     instances.sort(key=lambda c: -c.length_px)

@@ -39,6 +39,14 @@ def _draw(curves, width=9, shape=(480, 640)) -> np.ndarray:
     return m
 
 
+def _photo(curves, colour, width=9, surface=(200, 190, 170), shape=(480, 640)) -> np.ndarray:
+    """A photo of square-cut cables of `width` px (the silhouettes `_draw` gives, edges blurred a little) on a
+    plain surface."""
+    rgb = np.full((*shape, 3), surface, np.uint8)
+    rgb[_draw(curves, width, shape) > 0] = colour
+    return cv2.GaussianBlur(rgb, (0, 0), 0.7)
+
+
 def _dist_to_curve(pts: np.ndarray, curve: np.ndarray) -> np.ndarray:
     """Distance of each point to a densely sampled polyline."""
     d = np.linalg.norm(pts[:, None, :] - curve[None], axis=2)
@@ -166,9 +174,7 @@ def test_a_long_gap_is_bridged_where_the_image_shows_the_cable_and_only_there():
     # A segmenter that lost 70 px of a curved cable (pale insulation, a stripe): the mask has two pieces whose
     # ends are far beyond the reach of a plain gap. The photo still shows the cable across the gap.
     curve = _curve("arc")
-    rgb = np.full((480, 640, 3), (200, 190, 170), np.uint8)
-    cv2.polylines(rgb, [np.round(curve * 16).astype(np.int32).reshape(-1, 1, 2)], False, (60, 140, 60), 9,
-                  cv2.LINE_AA, 4)
+    rgb = _photo([curve], (60, 140, 60))
     mask = _draw([curve])
     gap = (curve[:, 0] > 285) & (curve[:, 0] < 355)
     for x, y in curve[gap]:
@@ -237,9 +243,7 @@ def test_an_end_the_segmenter_lost_is_followed_on_the_photo_as_far_as_the_cable_
     # The mask stops 80 px short of the cable's real end (its last stretch pale in the segmenter's eyes);
     # the photo shows the cable, cut square, to its end, and beyond it only the surface.
     curve = _curve("arc")
-    rgb = np.full((480, 640, 3), (200, 190, 170), np.uint8)
-    rgb[_draw([curve]) > 0] = (60, 140, 60)
-    rgb = cv2.GaussianBlur(rgb, (0, 0), 0.7)
+    rgb = _photo([curve], (60, 140, 60))
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
     seen = curve[arc <= arc[-1] - 80]
     mask = _draw([seen])
@@ -277,6 +281,29 @@ def test_an_end_the_segmenter_lost_is_followed_on_the_photo_as_far_as_the_cable_
     inst = res.instances[0]
     assert inst.radius_px == pytest.approx(extract_instances(middle).instances[0].radius_px, abs=0.1)
     assert inst.length_px > 300 and _dist_to_curve(inst.points, curve).max() < 3.0
+
+
+def test_the_last_px_the_mask_lost_are_read_off_the_photo():
+    # A network's mask fades a few px before a wire's cut end: too few for a walk (4 moves of 3 px) to take
+    # back; the end is located on the photo in 0.5 px steps.
+    curve = _curve("diag1")
+    tangent = (curve[-1] - curve[-5]) / np.linalg.norm(curve[-1] - curve[-5])
+    rgb = _photo([curve], (40, 60, 150))
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+
+    def along(res):  # signed px of the instance's end past the wire's real end
+        e = res.instances[0].endpoints
+        return float((e[np.argmin(np.linalg.norm(e - curve[-1], axis=1))] - curve[-1]) @ tangent)
+
+    short = _draw([curve[arc <= arc[-1] - 7]])
+    assert along(extract_instances(short, rgb, DloParams(end_locate_px=0))) < -5.0
+    assert abs(along(extract_instances(short, rgb))) < 1.0
+    # Where the mask ends where the wire does, the end stays; on a wire that goes on in another colour (a
+    # ferrule) too.
+    assert abs(along(extract_instances(_draw([curve]), rgb))) < 1.0
+    ferrule = rgb.copy()
+    ferrule[_draw([curve[-1] + np.arange(0, 20.0)[:, None] * tangent], width=7) > 0] = (210, 170, 40)  # brass
+    assert abs(along(extract_instances(_draw([curve]), ferrule))) < 1.0
 
 
 def test_separate_cables_and_specks():
@@ -476,7 +503,7 @@ def test_an_edge_between_two_surfaces_is_not_a_cable():
     rgb = np.full((480, 640, 3), 200, np.uint8)
     rgb[300:] = 90  # a darker surface below row 300
     cable = _curve("arc")
-    cv2.polylines(rgb, [np.round(cable).astype(np.int32).reshape(-1, 1, 2)], False, (30, 60, 200), 9, cv2.LINE_AA)
+    rgb[_draw([cable]) > 0] = (30, 60, 200)  # square-cut, as the mask's ends
     rgb[298:304, 40:260] = 140  # the edge's blurred transition, where a segmenter fires
     band = np.stack([np.linspace(40, 260, 200), np.full(200, 300.5)], axis=1)
     m = _draw([cable, band], width=6)
