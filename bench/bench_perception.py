@@ -671,7 +671,7 @@ def bench_tip(segmenter, trials=30, seed=9):
             print("yaw true/est", np.degrees(np.arctan2(d_true[1], d_true[0])), np.degrees(-g.alpha),
                   "pitch true/est", np.degrees(np.arctan2(d_true[2], d_true[0])), np.degrees(sc.beta))
     t = Table(title=f"tip after the gripper- and side-camera corrections ({trials} grasps, {method} mask)")
-    for c in ("error", "mean", "95th pct"):
+    for c in ("error", "mean", "median", "95th pct"):
         t.add_column(c)
     rows = (("tip position (x, y, z) mm", "pos", 1e3), ("x–y, depth from the side camera, mm", "xy", 1e3),
             ("x–y, fixed depth (as in the paper), mm", "xy_fixed", 1e3), ("z (side camera) mm", "z", 1e3),
@@ -679,7 +679,8 @@ def bench_tip(segmenter, trials=30, seed=9):
             ("tip direction ° (spline tangent, as in the paper)", "dir_spline", 1.0))
     if err["pos"]:
         for label, key, unit in rows:
-            t.add_row(label, f"{np.mean(err[key]) * unit:.2f}", f"{np.percentile(err[key], 95) * unit:.2f}")
+            t.add_row(label, f"{np.mean(err[key]) * unit:.2f}", f"{np.median(err[key]) * unit:.2f}",
+                      f"{np.percentile(err[key], 95) * unit:.2f}")
     console.print(t)
     console.print(f"tip failures (no tip found in a view): {fails}/{trials}")
 
