@@ -407,17 +407,20 @@ def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: D
     return out, (end_pos, np.where(moved[:, None], heading, start_dir), rs), gained.tolist()
 
 
-def locate_ends(lines: list[np.ndarray], radii: list[float], rgb: np.ndarray, p: DloParams) -> list[np.ndarray]:
-    """The last px of each end read off the photo: from the end (at the mask's edge, or where a walk stopped),
-    straight on along its direction in 0.5 px steps up to `end_locate_px`, every point that passes the walk's
-    test (the cable's colour at its end, a contrast from both sides above walk_contrast_factor·min_contrast and
-    half the cable's own) counts, up to the first that fails; the end moves to where the contrast crosses that
-    threshold, when at least two points (1 px) counted.
-    A segmenter whose mask fades before a wire's cut end (a network's blur) loses a few px there, fewer than
-    a walk (`walk_min_points` moves of `walk_step_px`) can take back. Ends at the image's frame stay. Returns
-    the lines, each extended by a point at its moved ends (the same array where neither moved)."""
+def locate_ends(lines: list[np.ndarray], radii: list[float], rgb: np.ndarray, p: DloParams,
+                fixed: np.ndarray | None = None) -> tuple[list[np.ndarray], np.ndarray]:
+    """The last px of each end read off the photo: from the end (at the mask's edge), straight on along its
+    direction in 0.5 px steps up to `end_locate_px`, every point that passes the walk's test (the cable's
+    colour at its end, a contrast from both sides above walk_contrast_factor·min_contrast and half the cable's
+    own) counts, up to the first that fails; the end moves to where the contrast crosses that threshold, when
+    at least two points (1 px) counted. A segmenter whose mask fades before a wire's cut end (a network's
+    blur) loses a few px there, fewer than a walk (`walk_min_points` moves of `walk_step_px`) can take back.
+    Ends at the image's frame stay, and so do those `fixed` names (L×2 bool: per line its start and end).
+    Returns the lines, each extended by a point at its moved ends (the same array where neither moved), and
+    the px each end moved (L×2)."""
+    gains = np.zeros((len(lines), 2))
     if not lines or p.end_locate_px <= 0:
-        return lines
+        return lines, gains
     h, w = rgb.shape[:2]
     r = np.repeat(np.asarray(radii, float), 2)
     at_start = np.tile([True, False], len(lines))
@@ -447,7 +450,8 @@ def locate_ends(lines: list[np.ndarray], radii: list[float], rgb: np.ndarray, p:
     rows = np.arange(E)
     c0, c1 = c_ahead[rows, k - 1], c_ahead[rows, k]
     frac = np.clip((c0 - threshold) / np.maximum(c0 - c1, 1e-6), 0.0, 1.0)
-    gain = np.where((n_hit >= 2) & in_view[:, 0], 0.5 * (n_hit + frac), 0.0)
+    free = np.ones(E, bool) if fixed is None else ~np.asarray(fixed, bool).reshape(-1)
+    gain = np.where((n_hit >= 2) & in_view[:, 0] & free, 0.5 * (n_hit + frac), 0.0)
     out = list(lines)
     for i, pts in enumerate(lines):
         g0, g1 = gain[2 * i], gain[2 * i + 1]
@@ -455,7 +459,7 @@ def locate_ends(lines: list[np.ndarray], radii: list[float], rgb: np.ndarray, p:
             head = [(ends[2 * i] + g0 * d[2 * i])[None]] if g0 > 0 else []
             tail = [(ends[2 * i + 1] + g1 * d[2 * i + 1])[None]] if g1 > 0 else []
             out[i] = np.concatenate(head + [pts] + tail)
-    return out
+    return out, gain.reshape(-1, 2)
 
 
 def follow_the_photo(polylines: list[np.ndarray], known: tuple, rgb: np.ndarray, m: np.ndarray,

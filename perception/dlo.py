@@ -450,7 +450,15 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     edge_r: list[float | None] = [None] * len(paths_r)
     if p.subpixel:
         paths_r, edge_r = _centre_paths(paths_r, (m if fine is None else fine).astype(np.float32))
-    instances = _cable_instances(paths_r, walked, rgb, p, (h, w), edge_r)
+    located = np.zeros((len(paths_r), 2))  # px each end moved when read off the photo's last px
+    if rgb is not None and paths_r:
+        # Not the walked ends: a walk already stops within a step of where the photo's wire does, and the
+        # direction to read on along would be that of its ±12° moves.
+        walked_end = np.array([[clear_of_mask(m, pts[0]), clear_of_mask(m, pts[-1])] for pts, _ in paths_r])
+        lines, located = locate_ends([pts for pts, _ in paths_r], [r for _, r in paths_r], rgb, p, walked_end)
+        paths_r = [(pts, r) for pts, (_, r) in zip(lines, paths_r)]
+        walked = [wk + float(g.sum()) for wk, g in zip(walked, located)]  # not counted by the length checks
+    instances = _cable_instances(paths_r, walked, rgb, p, (h, w), edge_r, located)
     if not instances:
         return DloResult.failure("no cable in the image (no centreline longer than "
                                  f"{p.min_length_px:.0f} px)", mask=m255)
@@ -508,16 +516,19 @@ def _trim_and_regrow(polylines: list[np.ndarray], walked: list[float], m: np.nda
 
 
 def _cable_instances(paths_r: list[tuple[np.ndarray, float]], walked: list[float], rgb: np.ndarray | None,
-                     p: DloParams, shape: tuple[int, int], edge_r: list[float | None]) -> list[CableInstance]:
+                     p: DloParams, shape: tuple[int, int], edge_r: list[float | None],
+                     located: np.ndarray) -> list[CableInstance]:
     """Stage 6's fit and filter: a spline each; what is too short, runs along the frame or (with an image)
     differs from the surface on at most one side is dropped. Longest first. Each instance reports its radius
     between the mask's edges (`edge_r`) where it was measured there: the checks are set in radii of the
-    distance transform (half a px more on a pixel-exact band), and keep reading that one."""
+    distance transform (half a px more on a pixel-exact band), and keep reading that one. located: per path,
+    the px its two ends moved on the photo (`locate_ends`), which the seam check leaves out (a straight edge
+    read on a few px past where it was found is still the edge it was)."""
     h, w = shape
     glimpse = min(p.min_glimpse_factor * p.min_length_px, p.max_glimpse_share * max(h, w))
-    instances, reported = [], []
+    instances, reported, ends_moved = [], [], []
     fits = fit_splines([pts for pts, _ in paths_r], p.spacing_px, p.knot_spacing_px)
-    for (pts, r), (out, tck, length), wk, er in zip(paths_r, fits, walked, edge_r):
+    for (pts, r), (out, tck, length), wk, er, g in zip(paths_r, fits, walked, edge_r, located):
         if length - wk < p.min_length_px or len(out) < 2:
             continue
         if _border_share(out, w, h, p.border_margin_px) > p.max_border_share:
@@ -526,27 +537,30 @@ def _cable_instances(paths_r: list[tuple[np.ndarray, float]], walked: list[float
             continue  # a short glimpse of a cable that crosses the view: neither tip in it
         instances.append(CableInstance(points=out, radius_px=r, tck=tck, length_px=length))
         reported.append(r if er is None else er)
+        ends_moved.append(g)
     if rgb is not None and instances and (p.min_contrast_support > 0 or p.seam_max_alike > 0):
         # Differs from the surface on at most one side: an edge, a seam or a shadow, not a cable. Either check
         # can be off on its own (its parameter 0).
         support, alike = contrast_support(instances, rgb, p.min_contrast)
-        kept = [k for k, (inst, sup, same) in enumerate(zip(instances, support, alike))
+        kept = [k for k, (inst, sup, same, g) in enumerate(zip(instances, support, alike, ends_moved))
                 if sup >= p.min_contrast_support and not (same < p.seam_max_alike
                                                           and inst.length_px >= p.seam_min_length_px
-                                                          and _straightness_px(inst.points) < p.seam_max_rms_px)]
+                                                          and _straightness_px(_inner(inst.points, g))
+                                                          < p.seam_max_rms_px)]
         instances, reported = [instances[k] for k in kept], [reported[k] for k in kept]
-    if rgb is not None and instances and p.end_locate_px > 0:
-        # The kept cables' ends, read off the photo's last px (after the checks, which read the paths as found).
-        lines = locate_ends([inst.points for inst in instances], [inst.radius_px for inst in instances], rgb, p)
-        moved = [k for k, (inst, pts) in enumerate(zip(instances, lines)) if pts is not inst.points]
-        for k, (out, tck, length) in zip(moved, fit_splines([lines[k] for k in moved], p.spacing_px,
-                                                              p.knot_spacing_px)):
-            if len(out) >= 2:
-                instances[k].points, instances[k].tck, instances[k].length_px = out, tck, length
     for inst, r in zip(instances, reported):
         inst.radius_px = r
     instances.sort(key=lambda c: -c.length_px)
     return instances
+
+
+def _inner(points: np.ndarray, cut: np.ndarray) -> np.ndarray:
+    """A polyline without its first cut[0] and last cut[1] px (all of it where that would leave < 2 points)."""
+    if not cut.any():
+        return points
+    s = arc_length(points)
+    keep = (s >= cut[0]) & (s <= s[-1] - cut[1])
+    return points[keep] if keep.sum() >= 2 else points
 
 
 def _straightness_px(points: np.ndarray) -> float:
