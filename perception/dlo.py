@@ -29,8 +29,8 @@ The method is our own mix of the skeleton-graph family summarised in notes/dlo_m
    `knot_spacing_px` ≈ 12 px; `perception.curves`) per path,
    parameterised by arc-length fraction; points resampled every `spacing_px` along it; paths that are not
    cables are dropped (too short, a short glimpse with both ends at the frame, along the frame, no contrast
-   with the surface on both sides); with the image, the kept cables' ends are read off the photo's last px
-   (`locate_ends`: a mask that fades before a cut end) and their splines refitted.
+   with the surface on both sides); with the image, before the fit, each path's ends are read off the
+   photo's last px (`locate_ends`: a mask that fades before a cut end).
 
 This module holds the parameters, the public functions and the order of the steps, and steps 0, 5's trim and 6;
 `perception._skeleton_graph` is steps 1–4 and the chaining of 5 (`skeleton_paths`), `perception._path_joins` the
@@ -451,13 +451,20 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
     if p.subpixel:
         paths_r, edge_r = _centre_paths(paths_r, (m if fine is None else fine).astype(np.float32))
     located = np.zeros((len(paths_r), 2))  # px each end moved when read off the photo's last px
-    if rgb is not None and paths_r:
+    # Only paths long enough to be kept: the located px do not count toward the length checks.
+    todo = [i for i, ((pts, _), wk) in enumerate(zip(paths_r, walked))
+            if arc_length(pts)[-1] - wk >= p.min_length_px] if rgb is not None else []
+    if todo:
         # Not the walked ends: a walk already stops within a step of where the photo's wire does, and the
         # direction to read on along would be that of its ±12° moves.
-        walked_end = np.array([[clear_of_mask(m, pts[0]), clear_of_mask(m, pts[-1])] for pts, _ in paths_r])
-        lines, located = locate_ends([pts for pts, _ in paths_r], [r for _, r in paths_r], rgb, p, walked_end)
-        paths_r = [(pts, r) for pts, (_, r) in zip(lines, paths_r)]
-        walked = [wk + float(g.sum()) for wk, g in zip(walked, located)]  # not counted by the length checks
+        walked_end = np.array([[clear_of_mask(m, paths_r[i][0][0]), clear_of_mask(m, paths_r[i][0][-1])]
+                               for i in todo])
+        lines, moved = locate_ends([paths_r[i][0] for i in todo], [paths_r[i][1] for i in todo], rgb, p,
+                                   walked_end)
+        for i, pts, g in zip(todo, lines, moved):
+            paths_r[i] = (pts, paths_r[i][1])
+            located[i] = g
+            walked[i] += float(g.sum())  # not counted by the length checks
     instances = _cable_instances(paths_r, walked, rgb, p, (h, w), edge_r, located)
     if not instances:
         return DloResult.failure("no cable in the image (no centreline longer than "
