@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from perception._photo_sampling import contrast_support, end_colours, median_along, side_contrast
-from perception.curves import arc_length, end_directions, resample_polylines
+from perception.curves import end_directions, polyline_lengths, resample_polylines
 from perception.types import CableInstance, TimeBudgetExceeded
 
 if TYPE_CHECKING:
@@ -302,6 +302,21 @@ def _bridge_by_evidence(polylines: list[np.ndarray], rgb: np.ndarray, dt_r: np.n
     return alive, info, [walked[li] for li, pl in enumerate(lines) if pl is not None]
 
 
+def _side_offset(radius: np.ndarray) -> np.ndarray:
+    """How far beside a cable's centreline the walk and the end location read the surface (px): clear of the
+    cable itself even where its mask is only a stripe of it, as the evidence bridge's probe."""
+    return np.maximum(radius, 4.5) + 2.0 + 2.5
+
+
+def _walk_reference(own: np.ndarray, own_lab: np.ndarray, p: DloParams) -> tuple[np.ndarray, np.ndarray]:
+    """The walk's test, per end, from the cable itself at a few points just inside that end (E×k contrasts and
+    E×k×3 Lab colours, `side_contrast`): a point past the end counts as cable when it differs from both sides by
+    more than this threshold — walk_contrast_factor·min_contrast, and at least half what the cable does
+    (texture beside a cable is weaker) — and its colour is within walk_max_colour of this colour."""
+    threshold = np.maximum(p.walk_contrast_factor * p.min_contrast, 0.5 * np.median(own, axis=1))
+    return threshold, own_lab.mean(axis=1)
+
+
 def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: DloParams, deadline: float,
                known: tuple) -> tuple[list[np.ndarray], tuple, list[float]]:
     """Extend path ends past the mask along the cable the photo still shows (a segmenter that lost a pale
@@ -318,32 +333,26 @@ def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: D
     if not polylines:
         return polylines, known, []
     h, w = m.shape
-    arc = arc_length(np.concatenate(polylines))
-    sizes = np.array([len(pl) for pl in polylines])
-    first = np.cumsum(sizes) - sizes
-    length = arc[first + sizes - 1] - arc[first]
-    active = np.repeat(length >= p.min_length_px, 2)
+    active = np.repeat(polyline_lengths(polylines) >= p.min_length_px, 2)
     if not active.any():
         return polylines, known, [0.0] * len(polylines)
     n_ends = len(active)
     start_pos, start_dir, rs = known
     r2 = np.repeat(rs, 2)
     pos, heading = start_pos.copy(), start_dir.copy()
-    off = np.maximum(r2, 4.5) + 2.0 + 2.5  # sides clear of the cable, as the evidence bridge's probe
+    off = _side_offset(r2)
     turn = np.radians([-12.0, 0.0, 12.0])
     n_turn = len(turn)
     cos_t, sin_t = np.cos(turn), np.sin(turn)
     n_ahead = 5  # points per move, each heading's points on a straight line
     ahead = p.walk_step_px * np.arange(1, n_ahead + 1)
-    # A point counts when it differs from both sides by more than walk_contrast_factor·min_contrast and by at
-    # least half as much as the cable itself does over its last 12 px (texture beside a cable is weaker).
+    # The cable itself over its last 12 px, which a walked point must match (`_walk_reference`).
     back = np.array([pl[min(k, len(pl) - 1)] if s else pl[max(len(pl) - 1 - k, 0)]
                      for pl in polylines for s in (True, False) for k in (4, 8, 12)])
     tang = np.repeat(-start_dir, 3, axis=0)
     own, _, own_lab = side_contrast(rgb, back, np.stack([-tang[:, 1], tang[:, 0]], axis=1), np.repeat(off, 3),
                                      p.min_contrast)
-    threshold = np.maximum(p.walk_contrast_factor * p.min_contrast, 0.5 * np.median(own.reshape(-1, 3), axis=1))
-    colour = own_lab.reshape(-1, 3, 3).mean(axis=1)  # the cable's colour at its end: a walk keeps to it
+    threshold, colour = _walk_reference(own.reshape(-1, 3), own_lab.reshape(-1, 3, 3), p)
     n_moves = int(np.ceil(p.walk_max_px / ahead[-1]))
     walked = np.zeros((n_ends, n_ahead * n_moves, 2))
     beyond = np.zeros((n_ends, n_ahead * n_moves), bool)  # a walked point off the mask (what the walk adds)
@@ -427,7 +436,7 @@ def locate_ends(lines: list[np.ndarray], radii: list[float], rgb: np.ndarray, p:
     d = end_directions([pl for pl in lines for _ in (0, 1)], at_start, skip=0.0, window=np.maximum(8.0, 4 * r))
     ends = np.array([e for pl in lines for e in (pl[0], pl[-1])])
     nrm = np.stack([-d[:, 1], d[:, 0]], axis=1)
-    off = np.maximum(r, 4.5) + 2.0 + 2.5  # sides clear of the cable, as the walk's
+    off = _side_offset(r)
     inside = np.array([2.0, 4.0, 6.0])  # the cable's own colour and contrast, just inside its end
     steps = np.arange(1, int(p.end_locate_px / 0.5) + 1) * 0.5
     back = ends[:, None] - inside[None, :, None] * d[:, None]
@@ -436,8 +445,7 @@ def locate_ends(lines: list[np.ndarray], radii: list[float], rgb: np.ndarray, p:
     contrast, _, lab = side_contrast(rgb, np.concatenate([back.reshape(-1, 2), ahead.reshape(-1, 2)]),
                                      np.concatenate([np.repeat(nrm, 3, axis=0), np.repeat(nrm, S, axis=0)]),
                                      np.concatenate([np.repeat(off, 3), np.repeat(off, S)]), p.min_contrast)
-    own, colour = contrast[:3 * E].reshape(E, 3), lab[:3 * E].reshape(E, 3, 3).mean(axis=1)
-    threshold = np.maximum(p.walk_contrast_factor * p.min_contrast, 0.5 * np.median(own, axis=1))
+    threshold, colour = _walk_reference(contrast[:3 * E].reshape(E, 3), lab[:3 * E].reshape(E, 3, 3), p)
     c_ahead, lab_ahead = contrast[3 * E:].reshape(E, S), lab[3 * E:].reshape(E, S, 3)
     hit = (c_ahead > threshold[:, None]) & (np.linalg.norm(lab_ahead - colour[:, None], axis=-1) <= p.walk_max_colour)
     margin = 2.0

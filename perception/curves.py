@@ -29,6 +29,14 @@ def arc_length(points: np.ndarray) -> np.ndarray:
     return s
 
 
+def polyline_lengths(lines: list[np.ndarray]) -> np.ndarray:
+    """The arc length of each polyline (L), all in one pass over their points."""
+    sizes = np.array([len(pl) for pl in lines])
+    first = np.cumsum(sizes) - sizes
+    arc = arc_length(np.concatenate(lines))
+    return arc[first + sizes - 1] - arc[first]
+
+
 def resample_polyline(points: np.ndarray, spacing: float = 1.0) -> np.ndarray:
     """Polyline (N×D: px, or a 3D curve in m) resampled every `spacing` of arc length (first and last points
     kept)."""

@@ -56,7 +56,8 @@ import numpy as np
 from perception._path_joins import bridge_gaps, cut_at_frame_turns, follow_the_photo, locate_ends
 from perception._photo_sampling import contrast_support, median_along
 from perception._skeleton_graph import skeleton_paths
-from perception.curves import arc_length, end_directions, fit_spline, fit_splines, resample_polylines
+from perception.curves import (arc_length, end_directions, fit_spline, fit_splines, polyline_lengths,
+                               resample_polylines)
 from perception.segment import build_lab_tables
 from perception.types import (REFERENCE_CABLE_WIDTH_PX, REFERENCE_SIDE_PX, CableInstance, DloResult,
                               TimeBudgetExceeded)
@@ -452,8 +453,8 @@ def _extract(m: np.ndarray, rgb: np.ndarray | None, p: DloParams, deadline: floa
         paths_r, edge_r = _centre_paths(paths_r, (m if fine is None else fine).astype(np.float32))
     located = np.zeros((len(paths_r), 2))  # px each end moved when read off the photo's last px
     # Only paths long enough to be kept: the located px do not count toward the length checks.
-    todo = [i for i, ((pts, _), wk) in enumerate(zip(paths_r, walked))
-            if arc_length(pts)[-1] - wk >= p.min_length_px] if rgb is not None else []
+    todo = (np.flatnonzero(polyline_lengths([pts for pts, _ in paths_r]) - np.asarray(walked) >= p.min_length_px)
+            .tolist() if rgb is not None and paths_r else [])
     if todo:
         # Not the walked ends: a walk already stops within a step of where the photo's wire does, and the
         # direction to read on along would be that of its ±12° moves.
