@@ -60,7 +60,7 @@ from perception.curves import point_to_polyline, resample_polyline  # noqa: E402
 from perception.dlo import DloParams, at_frame, centre_on_image, extract_instances, perceive_dlo  # noqa: E402
 from perception.metrics import mask_iou, score_instances, visible_parts  # noqa: E402
 from perception.segment import LearnedSegmenter  # noqa: E402
-from perception.tip import gripper_camera_correction, grasped_instance, select_tip, side_camera_correction  # noqa: E402
+from perception.tip import gripper_camera_correction, grasped_wire, select_tip, side_camera_correction  # noqa: E402
 from perception.triangulate import View, project_points, triangulate_cable  # noqa: E402
 
 DEV = ROOT.parent / "shared" / "data" / "cables_real_dev"
@@ -615,12 +615,14 @@ def bench_tip(segmenter, trials=30, seed=9):
         visible = curve_g[s > 0.004]
         rgb, _ = render_view(visible, T_grip_cam, K640, rng, diameter=0.002)
         r = _perceive(rgb, segmenter, render_view.last_mask)
-        # The grasped wire is the instance that starts at the fingers (a fixed pixel for the gripper camera).
+        # The grasped wire leaves the fingers at a fixed pixel of the gripper camera, along its x axis: the
+        # instance that does, or where the segmenter lost it there, the wire read off the photo from there.
         fingers_px = project_points(start[None] + [0.004, 0, 0], K640, T_grip_cam)[0]
-        k = grasped_instance(r.instances, fingers_px) if r.ok else None
+        wire = grasped_wire(r.instances if r.ok else [], rgb, fingers_px, (1.0, 0.0))
         # The tip's point and direction fitted to the mask's pixels; the paper's spline tangent alongside.
-        tip = select_tip(r.instances, toward=(1.0, 0.0), instance_index=k, mask=r.mask) if k is not None else None
-        tip_sp = select_tip(r.instances, toward=(1.0, 0.0), instance_index=k) if k is not None else None
+        photo = None if method == "truth" else rgb  # the truth rows: the exact mask's geometry alone
+        tip = select_tip([wire], toward=(1.0, 0.0), mask=r.mask, rgb=photo) if wire is not None else None
+        tip_sp = select_tip([wire], toward=(1.0, 0.0)) if wire is not None else None
         # Side camera: a scaled orthographic view of the x–z plane, 3–5 px per mm.
         spx = rng.uniform(3.0, 5.0) * 1000
         side_px = np.array([100.0, 240.0]) + np.stack([curve_g[:, 0], -curve_g[:, 2]], 1) * spx
@@ -631,13 +633,13 @@ def bench_tip(segmenter, trials=30, seed=9):
         cv2.fillPoly(side_mask, [tube_polygon(side_px, 0.002 * spx)], 255, cv2.LINE_8, 4)
         side_rgb = _degrade(np.random.default_rng(rng.integers(1 << 30)), side)
         rs = _perceive(side_rgb, segmenter, side_mask)
-        ks = grasped_instance(rs.instances, side_px[0], max_dist_px=60.0) if rs.ok else None
-        stip = select_tip(rs.instances, toward=(1.0, 0.0), instance_index=ks, mask=rs.mask) if ks is not None else None
-        stip_sp = select_tip(rs.instances, toward=(1.0, 0.0), instance_index=ks) if ks is not None else None
+        inst = grasped_wire(rs.instances if rs.ok else [], side_rgb, side_px[0], (1.0, 0.0))
+        photo = None if method == "truth" else side_rgb
+        stip = select_tip([inst], toward=(1.0, 0.0), mask=rs.mask, rgb=photo) if inst is not None else None
+        stip_sp = select_tip([inst], toward=(1.0, 0.0)) if inst is not None else None
         if not (tip and tip.ok and stip and stip.ok):
             fails += 1
             continue
-        inst = rs.instances[stip.instance_index]
         at_start = np.linalg.norm(inst.points[0] - stip.point_px) < np.linalg.norm(inst.points[-1] - stip.point_px)
         grasp_px = inst.points[-1] if at_start else inst.points[0]
         grasped_length = float(np.linalg.norm(np.diff(curve_g, axis=0), axis=1).sum())  # from the 3D model
@@ -683,6 +685,8 @@ def bench_tip(segmenter, trials=30, seed=9):
                       f"{np.percentile(err[key], 95) * unit:.2f}")
     console.print(t)
     console.print(f"tip failures (no tip found in a view): {fails}/{trials}")
+    within = sum(pe <= 1e-3 and de <= 2.0 for pe, de in zip(err["pos"], err["dir"]))
+    console.print(f"grasps within both aims (tip ≤ 1 mm, direction ≤ 2°; a failure is not): {within}/{trials}")
 
 
 # --- speed -----------------------------------------------------------------------------------------

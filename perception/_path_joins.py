@@ -318,7 +318,7 @@ def _walk_reference(own: np.ndarray, own_lab: np.ndarray, p: DloParams) -> tuple
 
 
 def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: DloParams, deadline: float,
-               known: tuple) -> tuple[list[np.ndarray], tuple, list[float]]:
+               known: tuple, fixed: np.ndarray | None = None) -> tuple[list[np.ndarray], tuple, list[float]]:
     """Extend path ends past the mask along the cable the photo still shows (a segmenter that lost a pale
     stretch or a wire's last centimetres). Each move looks `walk_step_px` × 1 … 5 ahead along three headings
     (the last, ±12°) and takes the heading whose five points differ most from the surface on both sides
@@ -328,12 +328,15 @@ def _walk_ends(polylines: list[np.ndarray], rgb: np.ndarray, m: np.ndarray, p: D
     counted points past the mask adds nothing (a real tip's blurred edge). A walk also ends at the image's
     edge, where it reaches the mask (another cable, or a piece the evidence bridge may join) and after
     `walk_max_px`. Only paths at least `min_length_px` long walk: a stub is not made a cable by walking along an
-    edge or a ferrule. All ends walk together. known: the paths' `path_ends`; returned updated (a walked end:
-    its last point and heading), with the length each path gained."""
+    edge or a ferrule; nor do the ends `fixed` names (L×2 bool: per path its start and end). All ends walk
+    together. known: the paths' `path_ends`; returned updated (a walked end: its last point and heading), with
+    the length each path gained."""
     if not polylines:
         return polylines, known, []
     h, w = m.shape
     active = np.repeat(polyline_lengths(polylines) >= p.min_length_px, 2)
+    if fixed is not None:
+        active &= ~np.asarray(fixed, bool).reshape(-1)
     if not active.any():
         return polylines, known, [0.0] * len(polylines)
     n_ends = len(active)

@@ -16,21 +16,31 @@ to the gripper frame; metres and radians; pixels (x column, y row).
   offset of the tip from the grasp point, mapped to gripper axes by the camera's nominal axis alignment, gives
   dz (along z_g); β is the rotation about y_g that turns the observed tip direction (x_g–z_g plane) onto the
   wanted one.
+- `grasped_wire`: the wire that leaves the fingers at a known pixel of a camera on the gripper — the
+  segmentation's instance that does, or, where the segmenter lost the wire there, the wire read off the photo
+  from that pixel on (not in the paper, whose masks come from a segmenter trained on its own cell).
 - `tip_frame` (eqs. 5–6): the corrected target frame of the insertion, T_grip_tip = [R_z(α) R_y(β) | (dx, dy,
   dz)], and `gripper_goal_for_tip` the gripper pose that puts that tip frame on a goal frame (e.g. the hole).
 """
 
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import replace
 
-from perception.curves import arc_length, point_to_polyline
-from perception.dlo import clear_of_mask
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from perception._path_joins import _side_offset, _walk_ends, locate_ends
+from perception._photo_sampling import side_contrast
+from perception.curves import arc_length, fit_spline, point_to_polyline
+from perception.dlo import DloParams, centre_on_image, clear_of_mask, support_mask
+from perception.segment import LAB_WEIGHTS
 from perception.types import CableInstance, GripperCorrection, SideCorrection, TipEstimate
 
 
 def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | None = None,
-           mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+           mask: np.ndarray | None = None, rgb: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(tip point px, unit direction px pointing out of the cable) at one end of an instance.
 
     Without `mask` (the paper's spline tangent): the slope at the tip of a quadratic fitted (least squares, in
@@ -38,7 +48,8 @@ def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | N
     `mask` (H×W, nonzero = cable, the mask the instance came from): `fit_end_to_mask` refines both from the
     mask's pixels — the spline near an end is the instance stage's extrapolation, the mask is the measurement.
     An end clear of the mask (walked on along the photo by the instance stage) keeps the fit's line and
-    direction and the walk's length.
+    direction and the walk's length. With the photo (`rgb`, H×W×3) the fit reads the wire's own pixels at that
+    end (`end_pixels`) instead of the mask's, where the wire stands out from the surface there.
     """
     win = tangent_window_px if tangent_window_px is not None else max(12.0, 6.0 * instance.radius_px)
     L = max(instance.length_px, 1e-6)
@@ -57,6 +68,9 @@ def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | N
     if nd < 1e-9:
         d, nd = p[0] - p[-1], np.linalg.norm(p[0] - p[-1]) + 1e-12
     p0, d0 = p[0], d / nd
+    if rgb is not None:
+        own = end_pixels(rgb, instance, p0, d0)
+        mask = own if own is not None else mask
     if mask is not None:
         fit = fit_end_to_mask(mask, p0, d0, instance.radius_px, centreline=instance.points, max_window_px=0.6 * L)
         if fit is not None:
@@ -69,6 +83,68 @@ def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | N
                 tip = tip + ahead * direction
             return tip, direction
     return p0, d0
+
+
+def end_pixels(rgb: np.ndarray, instance: CableInstance, end_px: np.ndarray, direction_px: np.ndarray,
+               window_radii: float = 20.0, past_radii: float = 3.0, margin_px: float = 4.0,
+               min_contrast: float = 10.0) -> np.ndarray | None:
+    """The wire's own pixels at one end, read off the photo: an H×W bool mask, or None where the wire does not
+    stand out from the surface there.
+
+    Around the instance's last `window_radii` radii before `end_px` and `past_radii` radii straight on past it
+    (along the outward `direction_px`), within radius + `margin_px` of that line, a pixel is wire where its colour
+    is nearer the wire's — the median along the centreline there — than the surface's beside it: the colour
+    one radius + 4.5 px to the side of the nearest centreline point, on the pixel's side (Lab, L weighted 0.6, as
+    everywhere in the instance stage). A segmenter's mask is a blurred, resampled copy of the wire's outline
+    (a network's fades before a cut end and leans toward the brighter side); the photo at its own resolution,
+    split by the two colours that meet there, is the outline itself. None where the wire's colour is within
+    `min_contrast` of the surface's on either side (the split would be noise).
+    """
+    h, w = rgb.shape[:2]
+    r = max(float(instance.radius_px), 1.0)
+    pts = np.asarray(instance.points, float)
+    if np.linalg.norm(pts[0] - end_px) < np.linalg.norm(pts[-1] - end_px):
+        pts = pts[::-1]  # now toward the end
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    line = pts[s >= s[-1] - window_radii * r]
+    d = np.asarray(direction_px, float) / max(float(np.linalg.norm(direction_px)), 1e-12)
+    past = np.asarray(end_px, float) + np.arange(1.0, past_radii * r + 1.0)[:, None] * d
+    line = np.concatenate([line, past])
+    if len(line) < 3:
+        return None
+    t = np.gradient(line, axis=0)
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
+    nrm = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    reach = r + margin_px
+    x0, y0 = (max(int(np.floor(line[:, k].min() - reach - 6.0)), 0) for k in (0, 1))
+    x1 = min(int(np.ceil(line[:, 0].max() + reach + 6.0)) + 1, w)
+    y1 = min(int(np.ceil(line[:, 1].max() + reach + 6.0)) + 1, h)
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        return None
+    lab = cv2.cvtColor(np.ascontiguousarray(rgb[y0:y1, x0:x1]), cv2.COLOR_RGB2LAB).astype(np.float32) * LAB_WEIGHTS
+
+    def colour_at(q: np.ndarray) -> np.ndarray:
+        xy = np.clip(np.round(q).astype(int), [x0, y0], [x1 - 1, y1 - 1])
+        return lab[xy[:, 1] - y0, xy[:, 0] - x0]
+
+    wire = np.median(colour_at(line[:len(line) - len(past)]), axis=0)
+    off = r + 4.5
+    left, right = colour_at(line + off * nrm), colour_at(line - off * nrm)
+    if min(np.median(np.linalg.norm(left - wire, axis=1)), np.median(np.linalg.norm(right - wire, axis=1))) <= min_contrast:
+        return None
+    band = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.polylines(band, [np.round((line - [x0, y0]) * 16).astype(np.int32).reshape(-1, 1, 2)], False, 255,
+                  max(1, int(round(2 * reach))), cv2.LINE_8, 4)
+    ys, xs = np.nonzero(band)
+    pix = np.column_stack([xs + x0, ys + y0]).astype(float)
+    _, j = cKDTree(line).query(pix)
+    side = ((pix - line[j]) * nrm[j]).sum(axis=1) >= 0.0
+    surface = np.where(side[:, None], left[j], right[j])
+    c = lab[ys, xs]
+    is_wire = np.linalg.norm(c - wire, axis=1) < np.linalg.norm(c - surface, axis=1)
+    out = np.zeros((h, w), bool)
+    out[ys[is_wire] + y0, xs[is_wire] + x0] = True
+    return out
 
 
 def fit_end_to_mask(mask: np.ndarray, tip_px: np.ndarray, direction_px: np.ndarray, radius_px: float,
@@ -155,12 +231,15 @@ def fit_end_to_mask(mask: np.ndarray, tip_px: np.ndarray, direction_px: np.ndarr
 
 
 def select_tip(instances: list[CableInstance], toward: tuple[float, float] = (0.0, -1.0),
-               instance_index: int | None = None, mask: np.ndarray | None = None) -> TipEstimate:
+               instance_index: int | None = None, mask: np.ndarray | None = None,
+               rgb: np.ndarray | None = None) -> TipEstimate:
     """The endpoint farthest along `toward` (px direction; (0, −1) = minimum row) and its outward direction.
 
     instance_index: restrict to one instance (e.g. the grasped cable); None = search all endpoints.
     mask: the cable mask the instances came from; when given, the chosen end's point and direction are refined
-    from the mask's pixels (`fit_end_to_mask`) — the endpoint is still chosen from the splines.
+    from the mask's pixels (`fit_end_to_mask`) — the endpoint is still chosen from the splines. rgb: the photo
+    they came from; when given, from the wire's own pixels at that end on the photo (`end_pixels`; the mask's
+    where the wire does not stand out there).
     """
     if not instances:
         return TipEstimate(ok=False, reason="no cable instance to take a tip from")
@@ -178,8 +257,8 @@ def select_tip(instances: list[CableInstance], toward: tuple[float, float] = (0.
             if best is None or score > best[0]:
                 best = (score, p, d, i, at_start)
     _, p, d, i, at_start = best
-    if mask is not None:
-        p, d = tip_of(instances[i], at_start, mask=mask)
+    if mask is not None or rgb is not None:
+        p, d = tip_of(instances[i], at_start, mask=mask, rgb=rgb)
     return TipEstimate(ok=True, point_px=p, direction_px=d, instance_index=i)
 
 
@@ -286,13 +365,144 @@ def gripper_goal_for_tip(T_base_goal: np.ndarray, dx: float, dy: float, dz: floa
     return out
 
 
-def grasped_instance(instances: list[CableInstance], grasp_px: np.ndarray, max_dist_px: float = 40.0) -> int | None:
+def grasped_instance(instances: list[CableInstance], grasp_px: np.ndarray, max_dist_px: float = 40.0,
+                     toward: tuple[float, float] | None = None, max_turn_deg: float = 60.0) -> int | None:
     """Index of the instance with an endpoint nearest `grasp_px` (where the wire leaves the fingers in the image,
-    fixed for a camera on the gripper), or None when no endpoint is within `max_dist_px`."""
+    fixed for a camera on the gripper), or None when no endpoint is within `max_dist_px`. With `toward` (the
+    image direction the grasped wire leaves the fingers in, e.g. the gripper's x axis) only instances that leave
+    that end within `max_turn_deg` of it compete: a piece of clutter that happens to end by the fingers does not
+    leave them along the gripper."""
     g = np.asarray(grasp_px, float)
+    t = None if toward is None else np.asarray(toward, float) / max(float(np.linalg.norm(toward)), 1e-12)
     best = None
     for i, inst in enumerate(instances):
-        d = float(np.linalg.norm(inst.endpoints - g, axis=1).min())
-        if d <= max_dist_px and (best is None or d < best[0]):
-            best = (d, i)
+        near = np.linalg.norm(inst.endpoints - g, axis=1)
+        d = float(near.min())
+        if d > max_dist_px or (best is not None and d >= best[0]):
+            continue
+        if t is not None:
+            pts = inst.points if near[0] <= near[1] else inst.points[::-1]
+            if _leaving(pts, 3.0 * max(inst.radius_px, 2.0)) @ t < np.cos(np.radians(max_turn_deg)):
+                continue
+        best = (d, i)
     return None if best is None else best[1]
+
+
+def _leaving(points: np.ndarray, window_px: float) -> np.ndarray:
+    """Unit direction in which an ordered polyline leaves its first point, over its first `window_px` px (at
+    least to its second point)."""
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    j = min(max(int(np.searchsorted(s, window_px)), 1), len(points) - 1)
+    d = points[j] - points[0]
+    return d / max(float(np.linalg.norm(d)), 1e-12)
+
+
+def grasped_wire(instances: list[CableInstance], rgb: np.ndarray, grasp_px: np.ndarray,
+                 toward: tuple[float, float], start_px: float = 12.0, fan_deg: float = 40.0,
+                 max_length_px: float = 400.0, min_length_px: float = 20.0,
+                 params: DloParams | None = None) -> CableInstance | None:
+    """The grasped wire in a view where it leaves the fingers at a known pixel (`grasp_px`) heading about along
+    `toward` (a camera on the gripper; the side camera of seed 001 §V), or None when neither the segmentation's
+    `instances` nor the photo show one there.
+
+    The wire is the instance that leaves the grasp along `toward` (`grasped_instance`, an end within `start_px`).
+    Where there is none — the segmenter lost the wire near the fingers or all of it, or what ends by the fingers
+    is clutter lying across them — it is read off the photo from the grasp on: of the headings within `fan_deg`
+    of `toward`, the one along which the first 20 px differ most from the surface on both sides starts it, and
+    from there it walks on along what the photo shows, as the instance stage walks a path's end past its mask
+    (`perception.dlo`, `follow_the_photo`: the cable's colour, a contrast from both sides), up to
+    `max_length_px`; where it reaches an instance that runs on along it, that instance is the rest of the wire,
+    and one lying across it is walked across. The walked end's last px are read off the photo
+    (`locate_ends`), and the wire is centred on the photo (`centre_on_image`). The radius is the instance's,
+    or read across the first stretch on the photo. A wire shorter than `min_length_px` is none.
+    """
+    p = params or DloParams()
+    g = np.asarray(grasp_px, float)
+    t = np.asarray(toward, float) / max(float(np.linalg.norm(toward)), 1e-12)
+    k = grasped_instance(instances, g, start_px, toward=t)
+    if k is not None:
+        return instances[k]
+    h, w = rgb.shape[:2]
+    # The start: the heading whose first stretch differs most from the surface on both sides.
+    turn = np.radians(np.arange(-fan_deg, fan_deg + 1e-9, 4.0))
+    heads = np.stack([t[0] * np.cos(turn) - t[1] * np.sin(turn), t[0] * np.sin(turn) + t[1] * np.cos(turn)], 1)
+    s = np.arange(3.0, 21.0, 2.0)
+    q = g + s[None, :, None] * heads[:, None, :]  # A×S×2
+    nrm = np.repeat(np.stack([-heads[:, 1], heads[:, 0]], 1), len(s), axis=0)
+    off = float(_side_offset(np.array([4.5]))[0])
+    contrast = side_contrast(rgb, q.reshape(-1, 2), nrm, np.full(len(nrm), off), p.min_contrast)[0]
+    score = np.median(contrast.reshape(len(heads), len(s)), axis=1)
+    a = int(np.argmax(score))
+    if score[a] <= p.walk_contrast_factor * p.min_contrast:
+        return None
+    d = heads[a]
+    r = _radius_on_photo(rgb, q[a], d, p.min_contrast)
+    wire = g + np.arange(0.0, 17.0)[:, None] * d
+    # The walk stops where it reaches an instance (its band on the photo), not at the segmenter's rejects. An
+    # instance that does not run on along the wire there (clutter or texture across it) is walked across.
+    stops = list(instances)
+    walk = replace(p, min_length_px=0.0)
+    for _ in range(8):
+        on_instances = support_mask(stops, (h, w), margin_px=0.0) > 0
+        walk = replace(walk, walk_max_px=max_length_px - arc_length(wire)[-1])
+        known = (np.stack([wire[0], wire[-1]]), np.stack([-d, d]), np.array([r]))
+        lines, known, _ = _walk_ends([wire], rgb, on_instances, walk, np.inf, known, fixed=np.array([[True, False]]))
+        wire, end, d = lines[0], known[0][1], known[1][1]
+        met = _met(stops, end, d, p.walk_step_px)
+        if met is None:
+            break
+        inst, ahead = met
+        if ahead is not None:  # it runs on along the wire: the rest of the wire
+            wire = np.concatenate([wire, ahead[1:]])
+            r = inst.radius_px
+            break
+        stops = [c for c in stops if c is not inst]
+    lines, _ = locate_ends([wire], [r], rgb, p, fixed=np.array([[True, False]]))
+    out, tck, length = fit_spline(lines[0], p.spacing_px, p.knot_spacing_px)
+    if tck is None or length < min_length_px:
+        return None
+    return centre_on_image(CableInstance(points=out, radius_px=r, tck=tck, length_px=length), rgb, params=p)
+
+
+def _met(instances: list[CableInstance], end: np.ndarray, heading: np.ndarray, step_px: float,
+         max_turn_deg: float = 30.0) -> tuple[CableInstance, np.ndarray | None] | None:
+    """The instance a walk that ended at `end` (heading along unit `heading`) reached — the nearest whose band
+    (radius + one step) holds the end — with its points from there on along the heading, or None for those
+    where it does not run along the heading there (within `max_turn_deg`: something lying across the wire);
+    None when the walk reached none."""
+    best = None
+    for inst in instances:
+        dist = np.linalg.norm(inst.points - end, axis=1)
+        j = int(np.argmin(dist))
+        if dist[j] <= inst.radius_px + step_px + 1.0 and (best is None or dist[j] < best[0]):
+            best = (dist[j], inst, j)
+    if best is None:
+        return None
+    _, inst, j = best
+    window = 3.0 * max(inst.radius_px, 2.0)
+    for ahead in (inst.points[j:], inst.points[:j + 1][::-1]):
+        if len(ahead) >= 2 and _leaving(ahead, window) @ heading >= np.cos(np.radians(max_turn_deg)):
+            return inst, ahead
+    return inst, None
+
+
+def _radius_on_photo(rgb: np.ndarray, points: np.ndarray, direction: np.ndarray, min_contrast: float,
+                     max_px: float = 12.0) -> float:
+    """A wire's radius (px) across a straight stretch (points along unit `direction`): on each side of each
+    point, where the colour (Lab, `side_contrast`'s) leaves the centre's by half its distance to the colour
+    `max_px` out; the median over points and sides. Where the wire does not stand out there, 2 px."""
+    nrm = np.array([-direction[1], direction[0]])
+    offs = np.arange(0.0, max_px + 0.5, 0.5)
+    n, k = len(points), len(offs)
+    shift = np.concatenate([offs, -offs])  # right then left of the centre
+    pts = np.repeat(points, 2 * k, axis=0)
+    lab = side_contrast(rgb, pts, np.broadcast_to(nrm, pts.shape), np.zeros(len(pts)), min_contrast,
+                        shift=np.tile(shift, n))[2].reshape(n, 2, k, 3)
+    dist = np.linalg.norm(lab - lab[:, :1, :1], axis=-1)  # from each point's centre colour
+    far = dist[..., -1:]
+    out = dist > 0.5 * far
+    edge = np.where(out.any(axis=-1), offs[np.argmax(out, axis=-1)], np.nan)  # first offset past half-way
+    edge[far[..., 0] <= min_contrast] = np.nan
+    if not np.isfinite(edge).any():
+        return 2.0
+    return float(max(np.nanmedian(edge) - 0.25, 1.0))

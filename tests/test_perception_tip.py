@@ -6,10 +6,13 @@ import cv2
 import numpy as np
 import pytest
 
+from perception.curves import point_to_polyline
 from perception.dlo import extract_instances
 from perception.tip import (
+    end_pixels,
     fit_end_to_mask,
     grasped_instance,
+    grasped_wire,
     gripper_camera_correction,
     gripper_goal_for_tip,
     rot_y,
@@ -102,6 +105,76 @@ def test_grasped_instance_is_the_one_leaving_the_fingers():
     assert grasped_instance([a, b], np.array([305, 402])) == 1
     assert grasped_instance([a, b], np.array([98, 101])) == 0
     assert grasped_instance([a, b], np.array([600, 10])) is None
+    # With the direction the wire leaves the fingers in: a piece that ends by them but leads off across the
+    # gripper's axis is not the grasped wire, one that leads along it is.
+    clutter = _inst([[104, 96], [110, 160]])
+    assert grasped_instance([clutter, a], np.array([104, 99])) == 0
+    assert grasped_instance([clutter, a], np.array([104, 99]), toward=(1.0, 0.0)) == 1
+    assert grasped_instance([clutter], np.array([104, 99]), toward=(1.0, 0.0)) is None
+
+
+def _stick_out(angle_deg: float = 10.0, length: float = 160.0, start=(150.0, 200.0), radius: float = 4.5,
+               colour=(40, 60, 150), surface=(185, 180, 175)):
+    """A straight cut wire leaving the fingers at `start`, drawn on a plain surface (lightly blurred): the
+    photo, the wire's centreline (1 px steps) and its mask."""
+    a = np.radians(angle_deg)
+    centre = np.asarray(start) + np.arange(0.0, length + 1.0)[:, None] * np.array([np.cos(a), np.sin(a)])
+    mask = _tube_mask(centre, radius)
+    rgb = np.full((480, 640, 3), surface, np.uint8)
+    rgb[mask > 0] = colour
+    return cv2.GaussianBlur(rgb, (0, 0), 0.7), centre, mask
+
+
+def test_a_wire_the_segmenter_lost_is_read_off_the_photo_from_the_grasp():
+    rgb, centre, mask = _stick_out()
+    # Nothing segmented: the wire is read off the photo from the grasp to its cut end.
+    wire = grasped_wire([], rgb, centre[0], toward=(1.0, 0.0))
+    assert wire is not None
+    assert np.linalg.norm(wire.points[0] - centre[0]) < 2.0
+    assert np.linalg.norm(wire.points[-1] - centre[-1]) < 2.0
+    assert abs(wire.radius_px - 4.5) < 1.0
+    assert point_to_polyline(wire.points[1:-1], centre)[0].max() < 0.5  # on the wire (its two ends: above)
+    # The segmenter lost the first 60 px by the fingers: the photo carries the wire to the instance.
+    found = [_inst(centre[60:])]
+    assert grasped_instance(found, centre[0], max_dist_px=12.0) is None
+    joined = grasped_wire(found, rgb, centre[0], toward=(1.0, 0.0))
+    assert joined is not None
+    assert np.linalg.norm(joined.points[0] - centre[0]) < 2.0
+    assert np.linalg.norm(joined.points[-1] - centre[-1]) < 2.0
+    assert abs(joined.length_px - 160.0) < 4.0
+    # The instance that leaves the grasp is the wire as it is.
+    whole = extract_instances(mask, rgb).instances
+    assert grasped_wire(whole, rgb, centre[0], toward=(1.0, 0.0)) is whole[0]
+    # No wire at the grasp (a plain surface there): none.
+    assert grasped_wire([], rgb, np.array([400.0, 400.0]), toward=(1.0, 0.0)) is None
+    # Nor one leaving it against `toward`.
+    assert grasped_wire([], rgb, centre[0], toward=(-1.0, 0.0)) is None
+
+
+def test_the_tip_read_off_the_photo_where_the_mask_is_a_blurred_copy_of_the_wire():
+    # A network's mask: grown on one side (it leans toward one flank) and fading 12 px before the cut end. The
+    # tip fitted to that mask is off; read off the photo it is within a fraction of a px and a degree.
+    rgb, centre, _ = _stick_out(angle_deg=-14.0)
+    true_dir = (centre[-1] - centre[0]) / np.linalg.norm(centre[-1] - centre[0])
+    lean = np.array([-true_dir[1], true_dir[0]])
+    skewed = _tube_mask(centre[:-12] + 4.0 * lean * np.linspace(0, 1, len(centre) - 12)[:, None], 5.5)
+    inst = extract_instances(skewed).instances[0]
+    on_mask = select_tip([inst], toward=(1.0, 0.0), mask=skewed)
+    on_photo = select_tip([inst], toward=(1.0, 0.0), mask=skewed, rgb=rgb)
+
+    def deg(d):
+        return np.degrees(np.arccos(np.clip(d @ true_dir, -1, 1)))
+
+    assert np.linalg.norm(on_mask.point_px - centre[-1]) > 5.0
+    assert np.linalg.norm(on_photo.point_px - centre[-1]) < 1.0
+    assert deg(on_photo.direction_px) < 0.5 < deg(on_mask.direction_px)
+    own = end_pixels(rgb, inst, on_photo.point_px, on_photo.direction_px)
+    assert own is not None and not own[:, :140].any()  # only the wire's end, not the whole photo
+    # A wire of the surface's own colour does not stand out: no pixels, and the tip stays the mask's.
+    flat = np.full_like(rgb, (185, 180, 175))
+    assert end_pixels(flat, inst, on_mask.point_px, on_mask.direction_px) is None
+    same = select_tip([inst], toward=(1.0, 0.0), mask=skewed, rgb=flat)
+    np.testing.assert_allclose(same.point_px, on_mask.point_px)
 
 
 def test_tip_direction_follows_a_curved_end():
