@@ -61,7 +61,7 @@ from perception.dlo import DloParams, at_frame, centre_on_image, extract_instanc
 from perception.metrics import mask_iou, score_instances, visible_parts  # noqa: E402
 from perception.segment import LearnedSegmenter  # noqa: E402
 from perception.tip import gripper_camera_correction, grasped_wire, select_tip, side_camera_correction  # noqa: E402
-from perception.triangulate import View, project_points, triangulate_cable  # noqa: E402
+from perception.triangulate import View, match_views, project_points, triangulate_cable  # noqa: E402
 
 DEV = ROOT.parent / "shared" / "data" / "cables_real_dev"
 console = Console(width=150)
@@ -530,7 +530,8 @@ def _perceive(rgb, segmenter, truth_mask=None):
 def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
     """The ways of combining the views on the same renders: the paper's eqs. 2–4 (arc-length/epipolar
     matching, ray intersection, eq. 4 fit: `refine=False`), with the n-view reprojection refinement, and with
-    each view's cable re-centred on the photo first (`centre_on_image`, as scan_cable does)."""
+    each view's cable re-centred on the photo first (`centre_on_image`, as scan_cable does). Each view's cable is
+    the one of its four longest instances that the other views agree on (`match_views`)."""
     rng = np.random.default_rng(seed)
     rows = []
     # (name, n-view refinement, each view's cable centred on the photo first: perception.dlo.centre_on_image)
@@ -548,10 +549,10 @@ def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
                                tilt=tuple(rng.uniform(-0.08, 0.08, 2)))
                 rgb, _ = render_view(curve, T, K640, rng)
                 r = _perceive(rgb, segmenter, render_view.last_mask)
-                if not r.ok or not r.instances:
-                    continue
-                views.append(View(r.instances[0], K640, T))
-                centred.append(View(centre_on_image(r.instances[0], rgb), K640, T))
+                found = r.instances[:4] if r.ok else []  # the longest few: `match_views` finds the cable among them
+                views.append([View(inst, K640, T) for inst in found])
+                centred.append([View(centre_on_image(inst, rgb), K640, T) for inst in found])
+            views, centred = match_views(views), match_views(centred)
             for m, refine, on_photo in methods:
                 errs, fails, ends = res[m]
                 vs = centred if on_photo else views
@@ -571,12 +572,12 @@ def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
     t = Table(title=f"3D shape from gripper-camera views at 0.25–0.35 m, baselines up to ±{baseline * 100:.0f} cm "
                     f"({trials} random cables each, {name} mask)")
     for c in ("views", "method", "RMS error mm (mean)", "RMS error mm (median)", "endpoint error mm (median)",
-              "failures"):
+              "failures", "within 1 mm RMS"):
         t.add_column(c)
     for n_views, m, errs, fails, ends in rows:
         t.add_row(str(n_views), m, f"{np.mean(errs) * 1e3:.2f}" if errs else "—",
                   f"{np.median(errs) * 1e3:.2f}" if errs else "—", f"{np.median(ends) * 1e3:.2f}" if ends else "—",
-                  f"{fails}/{trials}")
+                  f"{fails}/{trials}", f"{sum(e <= 1e-3 for e in errs)}/{trials}")
     console.print(t)
 
 

@@ -8,6 +8,8 @@ T_base_cam (4×4) maps camera coordinates to base coordinates, K is the 3×3 int
   the point nearest (least squares) to n ≥ 2 rays; reusable by any later multi-view work.
 - `fit_bspline_3d`: eq. (4), the control points q = B⁺ x̃ of a clamped cubic B-spline over the samples.
 - `cable_diameter_m`: the cable's diameter from its radius in px in each view and its depth there (ours).
+- `match_views`: of each view's instances, the ones that fit one 3D curve (ours: which instance is the cable
+  in each view, where the longest is not).
 - `triangulate_cable`: per view a 2D spline (a `CableInstance`), sampled at the same arc-length fractions u_j;
   the views' orientations are aligned (a spline may run either way in an image); the samples triangulated;
   the correspondences then refined by epipolar matching (for each sample of view 0, the point of each other
@@ -23,7 +25,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from perception.curves import arc_length
+from perception.curves import arc_length, point_to_polyline
 from perception.types import CableInstance, Shape3D, Triangulation
 
 
@@ -372,6 +374,84 @@ def reprojection_check(views: list[View], knots: np.ndarray, q: np.ndarray, degr
     return out
 
 
+def _pair_residual(a: View, b: View, u: np.ndarray) -> tuple[float, np.ndarray]:
+    """How well two views' cables fit one 3D curve at matching arc-length fractions: (the median distance of
+    the triangulated samples from their two rays, m — inf where none triangulate —, b's fractions in the
+    orientation that gives it)."""
+    o0, d0 = pixel_rays(a.instance.sample(u), a.K, a.T_base_cam, a.dist)
+    best = (np.inf, u)
+    for uu in (u, 1.0 - u):
+        o1, d1 = pixel_rays(b.instance.sample(uu), b.K, b.T_base_cam, b.dist)
+        tri = intersect_ray_bundles(np.stack([np.broadcast_to(o0, d0.shape), np.broadcast_to(o1, d1.shape)]),
+                                    np.stack([d0, d1]))
+        score = float(np.nanmedian(tri.residual_m)) if tri.ok and np.isfinite(tri.residual_m).any() else np.inf
+        if score < best[0]:
+            best = (score, uu)
+    return best
+
+
+def _pair_points(a: View, b: View, u: np.ndarray) -> np.ndarray | None:
+    """The 3D points (M×3, base frame) of two views' cables triangulated at matching arc-length fractions
+    (`_pair_residual`'s orientation), those behind either camera dropped; None when fewer than half remain."""
+    _, ub = _pair_residual(a, b, u)
+    oa, da = pixel_rays(a.instance.sample(u), a.K, a.T_base_cam, a.dist)
+    ob, db = pixel_rays(b.instance.sample(ub), b.K, b.T_base_cam, b.dist)
+    tri = intersect_ray_bundles(np.stack([np.broadcast_to(oa, da.shape), np.broadcast_to(ob, db.shape)]),
+                                np.stack([da, db]))
+    if not tri.ok:
+        return None
+    X = tri.points
+    front = np.isfinite(X).all(axis=1)
+    front[front] &= (np.einsum("mk,mk->m", X[front] - oa, da[front]) > 0) & \
+        (np.einsum("mk,mk->m", X[front] - ob, db[front]) > 0)
+    return X[front] if front.sum() >= len(u) // 2 else None
+
+
+def match_views(options: list[list[View]], max_candidates: int = 4, max_px: float = 4.0,
+                n_samples: int = 30) -> list[View]:
+    """One cable across views: of each view's candidates (`options[k]`: the instances seen by view k, each a
+    `View` with that view's camera), the ones that show one 3D curve, for `triangulate_cable`.
+
+    A view's longest instance need not be the cable another view's is (clutter, a fragment, another cable).
+    Two views alone fit some 3D curve whatever they show — with near-parallel rays even a short piece of
+    clutter meets the cable's rays within a millimetre —, so it takes a third: each candidate pair of two
+    views (their `max_candidates` longest) is triangulated at matching arc-length fractions, and the curve
+    projected into every other view; there, the candidate whose polyline it lies on (median distance within
+    `max_px`) joins the set. The set with the most views wins, then the longest in px. Pairs are tried from the
+    first views on until a set holds every view that has a candidate. Returns the chosen views in view order
+    (empty when no view has a candidate; a set of two where no third view agrees, which `triangulate_cable`'s
+    checks then judge as they judge any two views)."""
+    u = np.linspace(0.0, 1.0, n_samples)
+    opts = [sorted(o, key=lambda v: -v.instance.length_px)[:max_candidates] for o in options]
+    seen = [k for k, o in enumerate(opts) if o]
+    if len(seen) < 2:
+        return [opts[k][0] for k in seen]
+    best = None
+    for i, r in enumerate(seen):
+        for s in seen[i + 1:]:
+            for a in opts[r]:
+                for b in opts[s]:
+                    X = _pair_points(a, b, u)
+                    if X is None:
+                        continue
+                    chosen = {r: a, s: b}
+                    for k in seen:
+                        if k in chosen:
+                            continue
+                        v = opts[k][0]
+                        px = project_points(X, v.K, v.T_base_cam)
+                        d = [float(np.median(point_to_polyline(px, c.instance.points)[0])) for c in opts[k]]
+                        j = int(np.argmin(d))
+                        if d[j] <= max_px:
+                            chosen[k] = opts[k][j]
+                    key = (len(chosen), sum(v.instance.length_px for v in chosen.values()))
+                    if best is None or key > best[0]:
+                        best = (key, chosen)
+            if best is not None and best[0][0] == len(seen):
+                return [best[1][k] for k in sorted(best[1])]
+    return [best[1][k] for k in sorted(best[1])] if best is not None else [opts[seen[0]][0]]
+
+
 def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, refine_iterations: int = 4,
                       max_residual_m: float = 0.005, refine: bool = True, max_fit_m: float = 0.002,
                       max_reprojection_px: float = 4.0, min_coverage: float = 0.8) -> Shape3D:
@@ -407,19 +487,7 @@ def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, 
         return np.stack(origins), np.stack(dirs)
 
     # Align every view's direction of travel with view 0's: pick the orientation with the smaller residual.
-    params = [u]
-    for v in views[1:]:
-        best = None
-        for flip in (False, True):
-            uu = 1.0 - u if flip else u
-            o0, d0 = pixel_rays(views[0].instance.sample(u), views[0].K, views[0].T_base_cam, views[0].dist)
-            o1, d1 = pixel_rays(v.instance.sample(uu), v.K, v.T_base_cam, v.dist)
-            tri = intersect_ray_bundles(np.stack([np.broadcast_to(o0, d0.shape), np.broadcast_to(o1, d1.shape)]),
-                                        np.stack([d0, d1]))
-            score = float(np.nanmedian(tri.residual_m)) if tri.ok else np.inf
-            if best is None or score < best[0]:
-                best = (score, uu)
-        params.append(best[1])
+    params = [u] + [_pair_residual(views[0], v, u)[1] for v in views[1:]]
 
     # Correspondences along the curves: epipolar matching of every view against view 0, near the arc-length guess.
     o0, d0 = pixel_rays(views[0].instance.sample(u), views[0].K, views[0].T_base_cam, views[0].dist)

@@ -14,6 +14,7 @@ from perception.triangulate import (
     fit_bspline_3d,
     intersect_ray_bundles,
     intersect_rays,
+    match_views,
     pixel_rays,
     project_points,
     triangulate_cable,
@@ -157,6 +158,37 @@ def test_views_of_different_cables_are_refused():
     shape = triangulate_cable([_view(curve, Ts[0]), _view(other, Ts[1])], max_residual_m=0.002)
     assert not shape.ok and ("disagree" in shape.reason or "consistently" in shape.reason)
     assert not triangulate_cable([_view(curve, Ts[0])]).ok
+
+
+def test_the_cable_is_the_instance_every_view_agrees_on_not_each_views_longest():
+    # Three views of one cable; in each, longer pieces of clutter that lie elsewhere in that view only (a
+    # painted line, a board's edge: nothing a second view sees in the same place). Each view's longest
+    # instance is clutter in two of the three views; the cable is the one the views agree on.
+    rng = np.random.default_rng(7)
+    curve = _cable_3d()
+    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.38, 0.02, 0.30, yaw=0.15), _look_down(0.35, -0.02, 0.29)]
+
+    def clutter(T, length_px):
+        start = rng.uniform([40, 40], [200, 440])
+        a = rng.uniform(0, 2 * np.pi)
+        px = start + np.linspace(0, length_px, 200)[:, None] * np.array([np.cos(a), np.sin(a)])
+        px = px + 15 * np.sin(np.linspace(0, 3, 200))[:, None] * np.array([-np.sin(a), np.cos(a)])
+        return View(CableInstance(points=px, radius_px=3.0, length_px=float(length_px)), K, T)
+
+    cable = [_view(curve, T, reverse=(k == 1)) for k, T in enumerate(Ts)]
+    options = [[cable[0], clutter(Ts[0], 150)], [clutter(Ts[1], 400), cable[1]],
+               [clutter(Ts[2], 420), clutter(Ts[2], 90), cable[2]]]
+    longest = [max(o, key=lambda v: v.instance.length_px) for o in options]
+    assert not triangulate_cable(longest).ok
+    chosen = match_views(options)
+    assert [id(v) for v in chosen] == [id(v) for v in cable]
+    shape = triangulate_cable(chosen)
+    assert shape.ok and _rms_to(shape, curve) < 4e-4
+    # A view that saw nothing is left out (two views left: one instance each, which no third view can check);
+    # one view alone is returned as it is; none, nothing.
+    assert len(match_views([options[0], [], options[2]])) == 2
+    assert match_views([[], [cable[1]]]) == [cable[1]]
+    assert match_views([[], []]) == []
 
 
 def _rms_to(shape, curve: np.ndarray) -> float:
