@@ -408,7 +408,7 @@ def _pair_points(a: View, b: View, u: np.ndarray) -> np.ndarray | None:
 
 
 def match_views(options: list[list[View]], max_candidates: int = 4, max_px: float = 4.0,
-                n_samples: int = 30) -> list[View]:
+                min_views: int = 3, n_samples: int = 30) -> list[View]:
     """One cable across views: of each view's candidates (`options[k]`: the instances seen by view k, each a
     `View` with that view's camera), the ones that show one 3D curve, for `triangulate_cable`.
 
@@ -418,14 +418,17 @@ def match_views(options: list[list[View]], max_candidates: int = 4, max_px: floa
     views (their `max_candidates` longest) is triangulated at matching arc-length fractions, and the curve
     projected into every other view; there, the candidate whose polyline it lies on (median distance within
     `max_px`) joins the set. The set with the most views wins, then the longest in px. Pairs are tried from the
-    first views on until a set holds every view that has a candidate. Returns the chosen views in view order
-    (empty when no view has a candidate; a set of two where no third view agrees, which `triangulate_cable`'s
-    checks then judge as they judge any two views)."""
+    first views on until a set holds every view that has a candidate. Returns the chosen views in view order.
+    A set of fewer than `min_views` views (where that many have candidates) is not evidence of anything — a
+    pair that no third view confirms may be two pieces of clutter —, and each view's longest instance is
+    returned instead, for `triangulate_cable`'s checks to judge as before (empty when no view has a
+    candidate)."""
     u = np.linspace(0.0, 1.0, n_samples)
     opts = [sorted(o, key=lambda v: -v.instance.length_px)[:max_candidates] for o in options]
     seen = [k for k, o in enumerate(opts) if o]
+    longest = [opts[k][0] for k in seen]
     if len(seen) < 2:
-        return [opts[k][0] for k in seen]
+        return longest
     best = None
     for i, r in enumerate(seen):
         for s in seen[i + 1:]:
@@ -449,7 +452,9 @@ def match_views(options: list[list[View]], max_candidates: int = 4, max_px: floa
                         best = (key, chosen)
             if best is not None and best[0][0] == len(seen):
                 return [best[1][k] for k in sorted(best[1])]
-    return [best[1][k] for k in sorted(best[1])] if best is not None else [opts[seen[0]][0]]
+    if best is None or best[0][0] < min(min_views, len(seen)):
+        return longest
+    return [best[1][k] for k in sorted(best[1])]
 
 
 def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, refine_iterations: int = 4,

@@ -184,6 +184,10 @@ def test_the_cable_is_the_instance_every_view_agrees_on_not_each_views_longest()
     assert [id(v) for v in chosen] == [id(v) for v in cable]
     shape = triangulate_cable(chosen)
     assert shape.ok and _rms_to(shape, curve) < 4e-4
+    # Where the cable is in no candidate of the third view, two views agreeing is no evidence (two views fit
+    # some curve whatever they show): each view's longest is returned, for triangulate_cable to judge.
+    blind = [options[0], options[1], [clutter(Ts[2], 300)]]
+    assert [id(v) for v in match_views(blind)] == [id(max(o, key=lambda v: v.instance.length_px)) for o in blind]
     # A view that saw nothing is left out (two views left: one instance each, which no third view can check);
     # one view alone is returned as it is; none, nothing.
     assert len(match_views([options[0], [], options[2]])) == 2
