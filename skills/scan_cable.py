@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from cell.errors import ConfigError
 from cell.geometry import pose_to_T, T_to_pose
 from perception.dlo import centre_on_image, trim_at_frame
-from perception.triangulate import View, cable_diameter_m, project_points, triangulate_cable
+from perception.triangulate import View, cable_diameter_m, match_views, project_points, triangulate_cable
 from skills import keys
 from skills._dlo import (CableModel, blackboard, instance_colour, orient_to_tip, perceive, pick_by_colour,
                          segmenter_for)
@@ -31,8 +31,11 @@ from skills.registry import register
 class ScanCable(Skill):
     """Find the target wire in the warehouse and estimate its 3D shape from several gripper-camera views.
 
-    The target is chosen by ``rule``: ``colour`` (the longest instance whose colour is nearest ``colour``) or
-    ``nearest`` (the instance with an endpoint nearest to where ``expected_tip``, base-frame metres, projects).
+    The target is chosen by ``rule``: ``colour`` (the longest instance whose colour is nearest ``colour``),
+    ``nearest`` (the instance with an endpoint nearest to where ``expected_tip``, base-frame metres, projects) or
+    ``agreed`` (where neither is known: of each view's four longest instances, the ones that all views show as
+    one 3D curve, `perception.triangulate.match_views` — a wire among clutter and edges that no second view
+    sees in the same place; of two wires, either).
     Each view's cable is re-centred on the photo (``centre_on_image``) and cut by ``frame_trim_px`` where it ends
     at the image frame (there the view stops, not the wire) before the views are triangulated.
     A shape shorter than ``min_length_m``, higher than ``max_height_m`` above the anchor frame (the table) or
@@ -51,7 +54,7 @@ class ScanCable(Skill):
         camera: str = Field("gripper", description="the eye-in-hand camera")
         views: int = Field(5, ge=2, le=15, description="number of images")
         baseline: float = Field(0.04, gt=0, le=0.3, description="span of the views along the TCP y axis, m")
-        rule: Literal["colour", "nearest"] = Field("colour", description="how the target cable is chosen")
+        rule: Literal["colour", "nearest", "agreed"] = Field("colour", description="how the target cable is chosen")
         colour: tuple[float, float, float] = Field((0.85, 0.12, 0.08), description="target RGB (0–1), rule colour")
         max_colour_distance: float = Field(0.15, gt=0, description="chromaticity distance accepted as the colour")
         expected_tip: tuple[float, float, float] | None = Field(None, description="base-frame point, rule nearest")
@@ -89,8 +92,8 @@ class ScanCable(Skill):
             anchor = self.cell.frame(p.anchor_frame)[:3, 3]
         except ConfigError:
             anchor = None
-        views: list[View] = []
-        colours = []
+        options: list[list[View]] = []  # per view that saw a cable: the candidates (one, but for rule agreed)
+        colours: dict[int, tuple] = {}  # each candidate's colour on its photo, by id of its View
         t_perception = 0.0
         first_image = None
         for i, off in enumerate(np.linspace(-p.baseline / 2, p.baseline / 2, p.views)):
@@ -107,15 +110,22 @@ class ScanCable(Skill):
                 first_image = (frame, res)
             if not res.ok or not res.instances:
                 continue
-            idx = self._choose(res.instances, frame)
-            if idx is None:
-                continue
-            inst = res.instances[idx]
-            if p.centre_on_image:
-                inst = centre_on_image(inst, frame.rgb)
-            inst = trim_at_frame(inst, frame.rgb.shape, p.frame_trim_px)
-            views.append(View(instance=inst, K=frame.K, T_base_cam=frame.T_base_cam, dist=frame.dist))
-            colours.append(instance_colour(inst, frame.rgb))
+            if p.rule == "agreed":  # the cable is chosen across the views, below
+                found = sorted(res.instances, key=lambda c: -c.length_px)[:4]
+            else:
+                idx = self._choose(res.instances, frame)
+                if idx is None:
+                    continue
+                found = [res.instances[idx]]
+            cands = []
+            for inst in found:
+                if p.centre_on_image:
+                    inst = centre_on_image(inst, frame.rgb)
+                inst = trim_at_frame(inst, frame.rgb.shape, p.frame_trim_px)
+                cands.append(View(instance=inst, K=frame.K, T_base_cam=frame.T_base_cam, dist=frame.dist))
+                colours[id(cands[-1])] = instance_colour(inst, frame.rgb)
+            options.append(cands)
+        views = match_views(options) if p.rule == "agreed" else [o[0] for o in options]
         self._save_overlay(first_image, views[:1])
         self.measure(views_found=len(views), perception_ms=round(1000 * t_perception, 1))
         if len(views) < 2:
@@ -129,8 +139,8 @@ class ScanCable(Skill):
             self.fail("shape_not_found", shape.reason or "triangulation failed")
         points = orient_to_tip(shape.evaluate(300), anchor)
         diameter = cable_diameter_m(views, points)
-        model = CableModel(points=points, shape=shape, colour=tuple(np.median(colours, axis=0).tolist()),
-                           diameter_m=diameter)
+        colour = tuple(np.median([colours[id(v)] for v in views], axis=0).tolist())
+        model = CableModel(points=points, shape=shape, colour=colour, diameter_m=diameter)
         z = points[:, 2] - (anchor[2] if anchor is not None else 0.0)
         height, depth = float(np.max(z)), float(np.max(-z))
         self.measure(length_m=model.length_m, max_height_m=height, max_depth_m=depth)

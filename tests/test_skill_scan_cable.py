@@ -107,3 +107,24 @@ def test_the_rule_picks_the_target_among_two_wires():
         assert np.linalg.norm(model.tip - tips["cable1"]) > 0.04
     finally:
         c.close()
+
+
+def test_without_a_colour_or_a_tip_the_wire_is_the_one_the_views_agree_on():
+    # One wire: found as the colour rule finds it. Two: one of them, whole, not a mix of the two (a shape
+    # through both would lie far from either wire's centreline).
+    c = open_cell()
+    try:
+        rec = scan(c, rule="agreed")
+        rms, tip, _ = _errors(c)
+        assert rms < 0.001 and tip < 0.004 and rec.measurements["views_found"] == 3
+    finally:
+        c.close()
+    c = open_cell(overrides={"sim": {"cable_count": 2}})
+    try:
+        scan(c, rule="agreed")
+        model = py_trees.blackboard.Blackboard.storage[keys.CABLE]
+        d = {name: float(np.sqrt(np.mean(point_to_polyline(model.points, c.truth.centreline(name))[0] ** 2)))
+             for name in c.truth.cables}
+        assert min(d.values()) < 0.002 and max(d.values()) > 0.02, d
+    finally:
+        c.close()
