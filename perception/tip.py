@@ -69,7 +69,7 @@ def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | N
         d, nd = p[0] - p[-1], np.linalg.norm(p[0] - p[-1]) + 1e-12
     p0, d0 = p[0], d / nd
     if rgb is not None:
-        own = end_pixels(rgb, instance, p0, d0)
+        own = end_pixels(_check_photo(rgb), instance, p0, d0)
         mask = own if own is not None else mask
     if mask is not None:
         fit = fit_end_to_mask(mask, p0, d0, instance.radius_px, centreline=instance.points, max_window_px=0.6 * L)
@@ -83,6 +83,14 @@ def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | N
                 tip = tip + ahead * direction
             return tip, direction
     return p0, d0
+
+
+def _check_photo(rgb: np.ndarray) -> np.ndarray:
+    """`rgb` itself where it is an H×W×3 uint8 photo; else a ValueError that says what it is."""
+    if not isinstance(rgb, np.ndarray) or rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        what = (f"shape {rgb.shape}, dtype {rgb.dtype}" if isinstance(rgb, np.ndarray) else type(rgb).__name__)
+        raise ValueError(f"rgb: expected an H×W×3 uint8 photo, got {what}")
+    return rgb
 
 
 def end_pixels(rgb: np.ndarray, instance: CableInstance, end_px: np.ndarray, direction_px: np.ndarray,
@@ -416,9 +424,15 @@ def grasped_wire(instances: list[CableInstance], rgb: np.ndarray, grasp_px: np.n
     (`locate_ends`), and the wire is centred on the photo (`centre_on_image`). The radius is the instance's,
     or read across the first stretch on the photo. A wire shorter than `min_length_px` is none.
     """
+    _check_photo(rgb)
     p = params or DloParams()
-    g = np.asarray(grasp_px, float)
-    t = np.asarray(toward, float) / max(float(np.linalg.norm(toward)), 1e-12)
+    g = np.asarray(grasp_px, float).reshape(-1)
+    t = np.asarray(toward, float).reshape(-1)
+    if g.shape != (2,) or not np.isfinite(g).all():
+        raise ValueError(f"grasp_px: expected a finite pixel (x, y), got {grasp_px!r}")
+    if t.shape != (2,) or not np.isfinite(t).all() or np.linalg.norm(t) < 1e-9:
+        raise ValueError(f"toward: expected an image direction (dx, dy), got {toward!r}")
+    t = t / np.linalg.norm(t)
     k = grasped_instance(instances, g, start_px, toward=t)
     if k is not None:
         return instances[k]

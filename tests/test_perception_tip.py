@@ -149,6 +149,12 @@ def test_a_wire_the_segmenter_lost_is_read_off_the_photo_from_the_grasp():
     assert grasped_wire([], rgb, np.array([400.0, 400.0]), toward=(1.0, 0.0)) is None
     # Nor one leaving it against `toward`.
     assert grasped_wire([], rgb, centre[0], toward=(-1.0, 0.0)) is None
+    # Bad input: a one-line error naming the argument, not a crash deep inside.
+    for bad, kwargs in ((rgb[..., 0], {}), (rgb.astype(np.float32), {}), (rgb, {"grasp_px": [np.nan, 1.0]}),
+                        (rgb, {"toward": (0.0, 0.0)})):
+        args = {"grasp_px": centre[0], "toward": (1.0, 0.0), **kwargs}
+        with pytest.raises(ValueError, match="rgb|grasp_px|toward"):
+            grasped_wire([], bad, **args)
 
 
 def test_the_tip_read_off_the_photo_where_the_mask_is_a_blurred_copy_of_the_wire():
@@ -175,6 +181,8 @@ def test_the_tip_read_off_the_photo_where_the_mask_is_a_blurred_copy_of_the_wire
     assert end_pixels(flat, inst, on_mask.point_px, on_mask.direction_px) is None
     same = select_tip([inst], toward=(1.0, 0.0), mask=skewed, rgb=flat)
     np.testing.assert_allclose(same.point_px, on_mask.point_px)
+    with pytest.raises(ValueError, match="rgb: expected an H×W×3 uint8 photo"):
+        select_tip([inst], toward=(1.0, 0.0), mask=skewed, rgb=rgb[..., 0])
 
 
 def test_tip_direction_follows_a_curved_end():
