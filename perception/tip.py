@@ -456,13 +456,22 @@ def grasped_wire(instances: list[CableInstance], rgb: np.ndarray, grasp_px: np.n
     # instance that does not run on along the wire there (clutter or texture across it) is walked across.
     stops = list(instances)
     walk = replace(p, min_length_px=0.0)
+    own = side_contrast(rgb, wire, np.broadcast_to([-d[1], d[0]], wire.shape), np.zeros(len(wire)),
+                        p.min_contrast)[2]
+    colour = np.median(own, axis=0)  # the wire's colour by the fingers (Lab, L weighted, as the walk reads it)
+
+    def same_colour(points: np.ndarray) -> bool:  # an instance's first px from where the walk met it
+        first = points[:max(2, min(len(points), int(3.0 * r)))]
+        lab = side_contrast(rgb, first, np.zeros_like(first), np.zeros(len(first)), p.min_contrast)[2]
+        return bool(np.linalg.norm(np.median(lab, axis=0) - colour) <= p.walk_max_colour)
+
     for _ in range(8):
         on_instances = support_mask(stops, (h, w), margin_px=0.0) > 0
         walk = replace(walk, walk_max_px=max_length_px - arc_length(wire)[-1])
         known = (np.stack([wire[0], wire[-1]]), np.stack([-d, d]), np.array([r]))
         lines, known, _ = _walk_ends([wire], rgb, on_instances, walk, np.inf, known, fixed=np.array([[True, False]]))
         wire, end, d = lines[0], known[0][1], known[1][1]
-        met = _met(stops, end, d, p.walk_step_px)
+        met = _met(stops, end, d, p.walk_step_px, same_colour)
         if met is None:
             break
         inst, ahead = met
@@ -479,11 +488,12 @@ def grasped_wire(instances: list[CableInstance], rgb: np.ndarray, grasp_px: np.n
 
 
 def _met(instances: list[CableInstance], end: np.ndarray, heading: np.ndarray, step_px: float,
-         max_turn_deg: float = 30.0) -> tuple[CableInstance, np.ndarray | None] | None:
+         colour_ok, max_turn_deg: float = 30.0) -> tuple[CableInstance, np.ndarray | None] | None:
     """The instance a walk that ended at `end` (heading along unit `heading`) reached — the nearest whose band
     (radius + one step) holds the end — with its points from there on along the heading, or None for those
-    where it does not run along the heading there (within `max_turn_deg`: something lying across the wire);
-    None when the walk reached none."""
+    that do not run on along the heading there (within `max_turn_deg`) in the wire's colour (`colour_ok` of
+    those points): something lying across the wire, or a texture's stripe beside it; None when the walk
+    reached none."""
     best = None
     for inst in instances:
         dist = np.linalg.norm(inst.points - end, axis=1)
@@ -496,7 +506,7 @@ def _met(instances: list[CableInstance], end: np.ndarray, heading: np.ndarray, s
     window = 3.0 * max(inst.radius_px, 2.0)
     for ahead in (inst.points[j:], inst.points[:j + 1][::-1]):
         if len(ahead) >= 2 and _leaving(ahead, window) @ heading >= np.cos(np.radians(max_turn_deg)):
-            return inst, ahead
+            return (inst, ahead) if colour_ok(ahead) else (inst, None)
     return inst, None
 
 

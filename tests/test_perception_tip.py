@@ -142,6 +142,16 @@ def test_a_wire_the_segmenter_lost_is_read_off_the_photo_from_the_grasp():
     assert np.linalg.norm(joined.points[0] - centre[0]) < 2.0
     assert np.linalg.norm(joined.points[-1] - centre[-1]) < 2.0
     assert abs(joined.length_px - 160.0) < 4.0
+    # A stripe of another colour that leaves the wire 20° off its course (a texture, a painted line) is not
+    # where the wire goes on: the trace walks past it to the wire's own end.
+    a = np.radians(30.0)
+    stripe = centre[60] + np.arange(0.0, 121.0)[:, None] * np.array([np.cos(a), np.sin(a)])
+    striped = rgb.copy()
+    striped[_tube_mask(stripe, 3.0) > 0] = (200, 40, 30)
+    striped[mask > 0] = cv2.GaussianBlur(np.where(mask[..., None] > 0, (40, 60, 150), 0).astype(np.uint8),
+                                         (0, 0), 0.7)[mask > 0]  # the wire on top
+    past = grasped_wire([_inst(stripe[8:])], striped, centre[0], toward=(1.0, 0.0))
+    assert past is not None and np.linalg.norm(past.points[-1] - centre[-1]) < 3.0
     # The instance that leaves the grasp is the wire as it is.
     whole = extract_instances(mask, rgb).instances
     assert grasped_wire(whole, rgb, centre[0], toward=(1.0, 0.0)) is whole[0]
