@@ -151,31 +151,15 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights, cabl
     from perception.annotate import draw_instances
     from perception.dlo import perceive_dlo
 
-    if segmenter is None:
-        segmenter = "learned" if weights else "auto"
-    elif weights and segmenter == "classical":
-        raise CellError("--weights: only the learned segmenter has weights (drop --weights, or use --segmenter "
-                        "learned or auto)")
-    seg = None  # auto without --weights loads the shipped network only for a photo that needs it
-    if segmenter == "learned" or (segmenter == "auto" and weights):
-        from models.weights import load_segmenter
-        from perception.segment import LearnedSegmenter
-
-        try:
-            seg = LearnedSegmenter(load_segmenter(weights)[0])
-        except (FileNotFoundError, ValueError) as e:
-            raise CellError(f"--weights: {e}") from None
+    segmenter, seg = _segmenter_option(segmenter, weights)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     results, unreadable = [], []
     for image in images:
         path = Path(image)
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            unreadable.append(str(path))
-            click.echo(f"error: {path}: not a readable image (PNG/JPEG expected)", err=True)
+        rgb = _read_photo(path, unreadable)
+        if rgb is None:
             continue
-        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
         res = perceive_dlo(rgb, segmenter=seg, method=segmenter, cable_width_px=cable_width)
         h, w = rgb.shape[:2]
         mask = res.mask if res.mask is not None and res.mask.shape == (h, w) else np.zeros((h, w), np.uint8)
@@ -194,6 +178,129 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights, cabl
         results.append(doc)
         if not as_json:
             what = f"{len(res.instances)} cable(s)" if res.ok else f"no result: {res.reason}"
+            click.echo(f"{path.name}: {what}  ({doc['segmenter']}, {doc['elapsed_ms']['total']:.0f} ms)")
+    if as_json:
+        click.echo(json.dumps(results))
+    if unreadable:
+        raise CellError(f"{len(unreadable)} of {len(images)} image(s) could not be read: {', '.join(unreadable)}")
+
+
+def _segmenter_option(segmenter, weights):
+    """(method, loaded LearnedSegmenter or None) from the --segmenter and --weights options."""
+    if segmenter is None:
+        segmenter = "learned" if weights else "auto"
+    elif weights and segmenter == "classical":
+        raise CellError("--weights: only the learned segmenter has weights (drop --weights, or use --segmenter "
+                        "learned or auto)")
+    seg = None  # auto without --weights loads the shipped network only for a photo that needs it
+    if segmenter == "learned" or (segmenter == "auto" and weights):
+        from models.weights import load_segmenter
+        from perception.segment import LearnedSegmenter
+
+        try:
+            seg = LearnedSegmenter(load_segmenter(weights)[0])
+        except (FileNotFoundError, ValueError) as e:
+            raise CellError(f"--weights: {e}") from None
+    return segmenter, seg
+
+
+def _read_photo(path, unreadable: list):
+    """The photo at `path` as RGB, or None (its path added to `unreadable`, a one-line error printed)."""
+    import cv2
+
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        unreadable.append(str(path))
+        click.echo(f"error: {path}: not a readable image (PNG/JPEG expected)", err=True)
+        return None
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def _pixel_pair(value: str, name: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected two numbers as X,Y (got {value!r})", param_hint=name) from None
+    return x, y
+
+
+@_perceive_group.command("tip")
+@click.argument("images", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.option("--grasp", required=True, metavar="X,Y",
+              help="The pixel where the wire leaves the fingers (fixed for a camera on the gripper).")
+@click.option("--toward", default="1,0", show_default=True, metavar="DX,DY",
+              help="The image direction the wire leaves the fingers in (the gripper's axis as the camera sees "
+                   "it); the wire may leave up to 40° off it.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True,
+              help="Folder for <stem>_tip.json (and <stem>_tip.png).")
+@click.option("--json", "as_json", is_flag=True, help="Also print the results as a JSON list on stdout.")
+@click.option("--overlay", is_flag=True, help="Also write <stem>_tip.png: the wire and its tip drawn on the image.")
+@click.option("--segmenter", type=click.Choice(["auto", "classical", "learned"]), default=None,
+              help="Cable segmenter, as for `cell perceive dlo` [default: auto; learned when --weights is given].")
+@click.option("--weights", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Weights of the learned segmenter (default: the ones shipped with harnesscell).")
+def perceive_tip_cmd(images, grasp, toward, out_dir, as_json, overlay, segmenter, weights):
+    """The grasped wire's tip in gripper-camera photos: its point and outward direction in px (seed 001 §V).
+
+    The wire is the cable that leaves --grasp along --toward, read off the photo from there where the
+    segmenter lost it; its tip is fitted to the wire's own pixels at its end (docs/perception.md, Tip)."""
+    import json
+    import time
+    from pathlib import Path
+
+    import cv2
+    import numpy as np
+
+    from perception.annotate import draw_tip
+    from perception.dlo import perceive_dlo
+    from perception.tip import grasped_wire, select_tip
+
+    g, t = _pixel_pair(grasp, "--grasp"), _pixel_pair(toward, "--toward")
+    if np.hypot(*t) < 1e-9:
+        raise click.BadParameter("is not a direction (0, 0)", param_hint="--toward")
+    segmenter, seg = _segmenter_option(segmenter, weights)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results, unreadable = [], []
+    for image in images:
+        path = Path(image)
+        rgb = _read_photo(path, unreadable)
+        if rgb is None:
+            continue
+        h, w = rgb.shape[:2]
+        if not (0 <= g[0] < w and 0 <= g[1] < h):
+            raise CellError(f"--grasp {grasp}: outside {path} ({w}×{h} px)")
+        res = perceive_dlo(rgb, segmenter=seg, method=segmenter)
+        t0 = time.perf_counter()
+        found = res.instances if res.ok else []
+        wire = grasped_wire(found, rgb, np.array(g), t)
+        tip = select_tip([wire], toward=t, mask=res.mask, rgb=rgb) if wire is not None else None
+        tip_ms = (time.perf_counter() - t0) * 1e3
+        ok = tip is not None and tip.ok
+        doc = {"image": str(path), "width": w, "height": h, "ok": ok,
+               "reason": None if ok else f"no wire leaves the grasp ({g[0]:g}, {g[1]:g}) along ({t[0]:g}, {t[1]:g}) "
+                                         "within 40° in the segmentation or on the photo",
+               "segmenter": res.segmenter or segmenter,
+               "tip": [round(float(v), 2) for v in tip.point_px] if ok else None,
+               "direction": [round(float(v), 4) for v in tip.direction_px] if ok else None,
+               "wire": wire.to_json() if ok else None,
+               "read_off_photo": ok and not any(wire is inst for inst in found),
+               "elapsed_ms": {"segment": round(float(res.elapsed_ms.get("segment", 0.0)), 2),
+                              "instances": round(float(res.elapsed_ms.get("instances", 0.0)), 2),
+                              "tip": round(tip_ms, 2),
+                              "total": round(float(res.elapsed_ms.get("total", 0.0)) + tip_ms, 2)}}
+        stem = path.stem
+        if overlay:
+            ov = draw_tip(rgb, wire if ok else None, tip.point_px if ok else None, tip.direction_px if ok else None,
+                          grasp_px=np.array(g))
+            cv2.imwrite(str(out / f"{stem}_tip.png"), cv2.cvtColor(ov, cv2.COLOR_RGB2BGR))
+            doc["overlay"] = f"{stem}_tip.png"
+        (out / f"{stem}_tip.json").write_text(json.dumps(doc))
+        results.append(doc)
+        if not as_json:
+            what = (f"tip ({doc['tip'][0]:.1f}, {doc['tip'][1]:.1f}) px, direction ({doc['direction'][0]:.3f}, "
+                    f"{doc['direction'][1]:.3f})" + (", the wire read off the photo" if doc["read_off_photo"] else "")
+                    if ok else f"no result: {doc['reason']}")
             click.echo(f"{path.name}: {what}  ({doc['segmenter']}, {doc['elapsed_ms']['total']:.0f} ms)")
     if as_json:
         click.echo(json.dumps(results))

@@ -45,3 +45,24 @@ def draw_instances(rgb: np.ndarray, instances: list[CableInstance], mask: np.nda
                     cv2.LINE_AA)
         cv2.putText(out, str(i), at, cv2.FONT_HERSHEY_SIMPLEX, font, col, max(1, int(round(scale))), cv2.LINE_AA)
     return out
+
+
+def draw_tip(rgb: np.ndarray, wire: CableInstance | None, tip_px: np.ndarray | None,
+             direction_px: np.ndarray | None, grasp_px: np.ndarray | None = None) -> np.ndarray:
+    """RGB copy of `rgb` with a grasped wire (`draw_instances`' style), its tip as a ring and its outward
+    direction as an arrow, and the grasp pixel as a cross; what is None is left out (no wire: the cross alone)."""
+    out = draw_instances(rgb, [wire]) if wire is not None else rgb.copy()
+    scale = max(1.0, max(out.shape[:2]) / REFERENCE_SIDE_PX)
+    th = max(2, int(round(2 * scale)))
+    if grasp_px is not None:
+        g = (int(round(grasp_px[0])), int(round(grasp_px[1])))
+        cv2.drawMarker(out, g, (0, 0, 0), cv2.MARKER_CROSS, int(18 * scale), th + 2)
+        cv2.drawMarker(out, g, (255, 255, 255), cv2.MARKER_CROSS, int(18 * scale), th)
+    if tip_px is not None and direction_px is not None:
+        p = np.asarray(tip_px, float)
+        q = p + 30.0 * scale * np.asarray(direction_px, float)
+        a, b = (int(round(p[0])), int(round(p[1]))), (int(round(q[0])), int(round(q[1])))
+        cv2.arrowedLine(out, a, b, (0, 0, 0), th + 2, cv2.LINE_AA, tipLength=0.3)
+        cv2.arrowedLine(out, a, b, (255, 255, 0), th, cv2.LINE_AA, tipLength=0.3)
+        cv2.circle(out, a, int(round(6 * scale)), (255, 255, 0), th, cv2.LINE_AA)
+    return out

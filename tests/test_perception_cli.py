@@ -125,3 +125,39 @@ def test_perceive_dlo_reads_thick_cables_at_the_width_given(tmp_path):
     r = CliRunner().invoke(cli, ["perceive", "dlo", str(tmp_path / "thick.png"), "--out", str(tmp_path / "o"),
                                  "--cable-width", "0"])
     assert r.exit_code == 2 and "--cable-width" in r.output and "Traceback" not in r.output
+
+
+def test_perceive_tip_reads_the_grasped_wire_and_its_tip(tmp_path):
+    # A wire leaving the fingers at (150, 200), 10° below the image's x axis, its end at a known px.
+    a = np.radians(10.0)
+    centre = np.array([150.0, 200.0]) + np.arange(0.0, 161.0)[:, None] * np.array([np.cos(a), np.sin(a)])
+    rgb = np.full((480, 640, 3), (185, 180, 175), np.uint8)
+    cv2.polylines(rgb, [np.round(centre * 16).astype(np.int32).reshape(-1, 1, 2)], False, (40, 60, 150), 9,
+                  cv2.LINE_AA, 4)
+    img = tmp_path / "grip.png"
+    cv2.imwrite(str(img), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    out = tmp_path / "out"
+    r = CliRunner().invoke(cli, ["perceive", "tip", str(img), "--grasp", "150,200", "--out", str(out), "--overlay",
+                                 "--segmenter", "classical"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads((out / "grip_tip.json").read_text())
+    assert doc["ok"] and (doc["width"], doc["height"]) == (640, 480)
+    cut_end = centre[-1] + 4.5 * np.array([np.cos(a), np.sin(a)])  # the 9 px line's round cap reaches 4.5 px on
+    assert np.linalg.norm(np.array(doc["tip"]) - cut_end) < 1.5
+    assert np.degrees(np.arccos(np.clip(np.dot(doc["direction"], [np.cos(a), np.sin(a)]), -1, 1))) < 1.5
+    assert {"segment", "instances", "tip", "total"} == set(doc["elapsed_ms"])
+    assert (out / "grip_tip.png").is_file() and "tip (" in r.output
+    # Nothing leaves a grasp on the bare surface: a result that says so, not an error.
+    r = CliRunner().invoke(cli, ["perceive", "tip", str(img), "--grasp", "400,400", "--out", str(out), "--json",
+                                 "--segmenter", "classical"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.output.strip().splitlines()[-1])[0]
+    assert not doc["ok"] and "no wire leaves the grasp (400, 400)" in doc["reason"] and doc["tip"] is None
+    # Bad options: one line naming the option.
+    r = CliRunner().invoke(cli, ["perceive", "tip", str(img), "--grasp", "700,10", "--out", str(out)])
+    assert r.exit_code != 0 and "--grasp 700,10: outside" in r.output
+    r = CliRunner().invoke(cli, ["perceive", "tip", str(img), "--grasp", "150", "--out", str(out)])
+    assert r.exit_code != 0 and "--grasp" in r.output and "X,Y" in r.output
+    r = CliRunner().invoke(cli, ["perceive", "tip", str(img), "--grasp", "150,200", "--toward", "0,0", "--out",
+                                 str(out)])
+    assert r.exit_code != 0 and "--toward" in r.output
