@@ -143,7 +143,6 @@ def train_segmentation(out_dir, seed, epochs, samples_per_epoch, batch_size, ren
 def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights, cable_width):
     """Find the cables in photos: a mask, and per cable an ordered centreline, its radius and endpoints."""
     import json
-    from pathlib import Path
 
     import cv2
     import numpy as np
@@ -152,14 +151,8 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights, cabl
     from perception.dlo import perceive_dlo
 
     segmenter, seg = _segmenter_option(segmenter, weights)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    results, unreadable = [], []
-    for image in images:
-        path = Path(image)
-        rgb = _read_photo(path, unreadable)
-        if rgb is None:
-            continue
+
+    def one(path, rgb, out):
         res = perceive_dlo(rgb, segmenter=seg, method=segmenter, cable_width_px=cable_width)
         h, w = rgb.shape[:2]
         mask = res.mask if res.mask is not None and res.mask.shape == (h, w) else np.zeros((h, w), np.uint8)
@@ -167,7 +160,8 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights, cabl
         stem = path.stem
         cv2.imwrite(str(out / f"{stem}_mask.png"), mask)
         doc = {"image": str(path), "width": w, "height": h, "ok": res.ok, "reason": res.reason,
-               "segmenter": res.segmenter or segmenter, "instances": [inst.to_json() for inst in res.instances], "mask": f"{stem}_mask.png",
+               "segmenter": res.segmenter or segmenter, "instances": [inst.to_json() for inst in res.instances],
+               "mask": f"{stem}_mask.png",
                "elapsed_ms": {k: round(float(res.elapsed_ms.get(k, 0.0)), 2)
                               for k in ("segment", "instances", "total")}}
         if overlay:
@@ -175,14 +169,10 @@ def perceive_dlo_cmd(images, out_dir, as_json, overlay, segmenter, weights, cabl
             cv2.imwrite(str(out / f"{stem}_overlay.png"), cv2.cvtColor(ov, cv2.COLOR_RGB2BGR))
             doc["overlay"] = f"{stem}_overlay.png"
         (out / f"{stem}.json").write_text(json.dumps(doc))
-        results.append(doc)
-        if not as_json:
-            what = f"{len(res.instances)} cable(s)" if res.ok else f"no result: {res.reason}"
-            click.echo(f"{path.name}: {what}  ({doc['segmenter']}, {doc['elapsed_ms']['total']:.0f} ms)")
-    if as_json:
-        click.echo(json.dumps(results))
-    if unreadable:
-        raise CellError(f"{len(unreadable)} of {len(images)} image(s) could not be read: {', '.join(unreadable)}")
+        what = f"{len(res.instances)} cable(s)" if res.ok else f"no result: {res.reason}"
+        return doc, f"{path.name}: {what}  ({doc['segmenter']}, {doc['elapsed_ms']['total']:.0f} ms)"
+
+    _each_photo(images, out_dir, as_json, one)
 
 
 def _segmenter_option(segmenter, weights):
@@ -204,16 +194,33 @@ def _segmenter_option(segmenter, weights):
     return segmenter, seg
 
 
-def _read_photo(path, unreadable: list):
-    """The photo at `path` as RGB, or None (its path added to `unreadable`, a one-line error printed)."""
+def _each_photo(images, out_dir, as_json: bool, one) -> None:
+    """`one(path, rgb, out folder) → (JSON doc, terminal line)` for each photo that can be read, in order; the
+    line is printed unless `as_json`, where the docs are printed as one JSON list at the end. A photo that
+    cannot be read is an error line, and the command exits 1 after the others."""
+    import json
+    from pathlib import Path
+
     import cv2
 
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        unreadable.append(str(path))
-        click.echo(f"error: {path}: not a readable image (PNG/JPEG expected)", err=True)
-        return None
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results, unreadable = [], []
+    for image in images:
+        path = Path(image)
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            unreadable.append(str(path))
+            click.echo(f"error: {path}: not a readable image (PNG/JPEG expected)", err=True)
+            continue
+        doc, line = one(path, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), out)
+        results.append(doc)
+        if not as_json:
+            click.echo(line)
+    if as_json:
+        click.echo(json.dumps(results))
+    if unreadable:
+        raise CellError(f"{len(unreadable)} of {len(images)} image(s) could not be read: {', '.join(unreadable)}")
 
 
 def _pixel_pair(value: str, name: str) -> tuple[float, float]:
@@ -246,7 +253,6 @@ def perceive_tip_cmd(images, grasp, toward, out_dir, as_json, overlay, segmenter
     segmenter lost it; its tip is fitted to the wire's own pixels at its end (docs/perception.md, Tip)."""
     import json
     import time
-    from pathlib import Path
 
     import cv2
     import numpy as np
@@ -259,14 +265,8 @@ def perceive_tip_cmd(images, grasp, toward, out_dir, as_json, overlay, segmenter
     if np.hypot(*t) < 1e-9:
         raise click.BadParameter("is not a direction (0, 0)", param_hint="--toward")
     segmenter, seg = _segmenter_option(segmenter, weights)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    results, unreadable = [], []
-    for image in images:
-        path = Path(image)
-        rgb = _read_photo(path, unreadable)
-        if rgb is None:
-            continue
+
+    def one(path, rgb, out):
         h, w = rgb.shape[:2]
         if not (0 <= g[0] < w and 0 <= g[1] < h):
             raise CellError(f"--grasp {grasp}: outside {path} ({w}×{h} px)")
@@ -289,23 +289,18 @@ def perceive_tip_cmd(images, grasp, toward, out_dir, as_json, overlay, segmenter
                               "instances": round(float(res.elapsed_ms.get("instances", 0.0)), 2),
                               "tip": round(tip_ms, 2),
                               "total": round(float(res.elapsed_ms.get("total", 0.0)) + tip_ms, 2)}}
-        stem = path.stem
         if overlay:
             ov = draw_tip(rgb, wire if ok else None, tip.point_px if ok else None, tip.direction_px if ok else None,
                           grasp_px=np.array(g))
-            cv2.imwrite(str(out / f"{stem}_tip.png"), cv2.cvtColor(ov, cv2.COLOR_RGB2BGR))
-            doc["overlay"] = f"{stem}_tip.png"
-        (out / f"{stem}_tip.json").write_text(json.dumps(doc))
-        results.append(doc)
-        if not as_json:
-            what = (f"tip ({doc['tip'][0]:.1f}, {doc['tip'][1]:.1f}) px, direction ({doc['direction'][0]:.3f}, "
-                    f"{doc['direction'][1]:.3f})" + (", the wire read off the photo" if doc["read_off_photo"] else "")
-                    if ok else f"no result: {doc['reason']}")
-            click.echo(f"{path.name}: {what}  ({doc['segmenter']}, {doc['elapsed_ms']['total']:.0f} ms)")
-    if as_json:
-        click.echo(json.dumps(results))
-    if unreadable:
-        raise CellError(f"{len(unreadable)} of {len(images)} image(s) could not be read: {', '.join(unreadable)}")
+            cv2.imwrite(str(out / f"{path.stem}_tip.png"), cv2.cvtColor(ov, cv2.COLOR_RGB2BGR))
+            doc["overlay"] = f"{path.stem}_tip.png"
+        (out / f"{path.stem}_tip.json").write_text(json.dumps(doc))
+        what = (f"tip ({doc['tip'][0]:.1f}, {doc['tip'][1]:.1f}) px, direction ({doc['direction'][0]:.3f}, "
+                f"{doc['direction'][1]:.3f})" + (", the wire read off the photo" if doc["read_off_photo"] else "")
+                if ok else f"no result: {doc['reason']}")
+        return doc, f"{path.name}: {what}  ({doc['segmenter']}, {doc['elapsed_ms']['total']:.0f} ms)"
+
+    _each_photo(images, out_dir, as_json, one)
 
 
 def _sim_training_frames(n: int, seed: int, config_path: str = "recipes/cells/sim.yaml"):
