@@ -374,6 +374,31 @@ def reprojection_check(views: list[View], knots: np.ndarray, q: np.ndarray, degr
     return out
 
 
+def sightline_share(views: list[View], knots: np.ndarray, q: np.ndarray, max_deg: float = 10.0,
+                    degree: int = 3, n: int = 200) -> tuple[float, int]:
+    """The share of a 3D spline (of `n` samples evenly spaced in its parameter) whose tangent lies within
+    `max_deg` of some view's line of sight to it, and the view it is most often within of.
+
+    Views a few cm apart at 0.3 m see a point along lines of sight a few degrees apart, so a stretch of cable
+    that runs toward the cameras projects to a short stub in every view and its depth is what the noise makes of
+    it: on the shape bench's segmented masks, the accepted shapes with more than 5 % of their length within 10°
+    of a line of sight were all 1.7–36 mm RMS off, their ends rising up along the rays, while every shape within
+    1 mm had less (docs/perception.md, 3D shape). A cable lying on a surface seen from above runs across the
+    lines of sight."""
+    from scipy.interpolate import BSpline
+
+    X = BSpline(knots, q, degree)(np.linspace(0.0, 1.0, n))
+    tangent = np.gradient(X, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    along = []
+    for v in views:
+        ray = X - np.asarray(v.T_base_cam, float)[:3, 3]
+        ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
+        along.append(np.abs(np.einsum("mk,mk->m", tangent, ray)) > np.cos(np.radians(max_deg)))
+    along = np.array(along)
+    return float(along.any(axis=0).mean()), int(along.sum(axis=1).argmax())
+
+
 def _pair_residual(a: View, b: View, u: np.ndarray) -> tuple[float, np.ndarray]:
     """How well two views' cables fit one 3D curve at matching arc-length fractions: (the median distance of
     the triangulated samples from their two rays, m — inf where none triangulate —, b's fractions in the
@@ -459,7 +484,8 @@ def match_views(options: list[list[View]], max_candidates: int = 4, max_px: floa
 
 def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, refine_iterations: int = 4,
                       max_residual_m: float = 0.005, refine: bool = True, max_fit_m: float = 0.002,
-                      max_reprojection_px: float = 4.0, min_coverage: float = 0.8) -> Shape3D:
+                      max_reprojection_px: float = 4.0, min_coverage: float = 0.8,
+                      sightline_deg: float = 10.0, max_sightline_share: float = 0.05) -> Shape3D:
     """3D B-spline of one cable seen in ≥ 2 views (eqs. 2–4), base frame, metres.
 
     n_samples: arc-length fractions u_j per view; n_ctrl: control points of the 3D spline; refine_iterations:
@@ -469,7 +495,8 @@ def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, 
     the paper's triangulate-then-fit alone). Checks, each a failure with its reason: the eq. (4) spline must stay
     within max_fit_m (RMS) of its triangulated samples (gaps between accepted samples leave control points free);
     the final spline, projected into each view, must lie within max_reprojection_px (90th percentile) of that
-    view's curve and cover at least min_coverage of it.
+    view's curve and cover at least min_coverage of it; no more than max_sightline_share of it may run within
+    sightline_deg of a view's line of sight (`sightline_share`).
     """
     if len(views) < 2:
         return Shape3D(ok=False, reason=f"need ≥ 2 views of the cable, got {len(views)}")
@@ -564,5 +591,11 @@ def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, 
                            reason=f"view {k}: the 3D spline reprojects up to {p90:.1f} px from the cable seen there "
                                   f"(90th pct, limit {max_reprojection_px:.1f} px) and covers {cover:.0%} of it "
                                   f"(need {min_coverage:.0%}): the views disagree")
+    share, k = sightline_share(views, knots, q, sightline_deg)
+    if share > max_sightline_share:
+        return Shape3D(ok=False, control_points=q, knots=knots, samples=gp, u=u3, residual_m=tri.residual_m[good],
+                       reason=f"{share:.0%} of the 3D spline runs within {sightline_deg:.0f}° of view {k}'s line of "
+                              f"sight (limit {max_sightline_share:.0%}), where the views cannot tell its depth: "
+                              "view the cable from farther apart or from its side")
     return Shape3D(ok=True, control_points=q, knots=knots, degree=3, samples=gp, u=u3,
                    residual_m=tri.residual_m[good])

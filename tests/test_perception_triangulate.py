@@ -17,6 +17,7 @@ from perception.triangulate import (
     match_views,
     pixel_rays,
     project_points,
+    sightline_share,
     triangulate_cable,
 )
 from perception.types import CableInstance
@@ -250,3 +251,25 @@ def test_reprojection_check_and_the_fit_check():
     noisy = [_view(curve, T, noise_px=0.5, rng=rng) for T in Ts]
     refused = triangulate_cable(noisy, max_fit_m=1e-6)
     assert not refused.ok and "departs from its triangulated samples" in refused.reason
+
+
+def test_a_stretch_along_the_line_of_sight_is_measured_and_refused():
+    # The same views of two splines: the flat cable runs across every line of sight; the other turns up at its
+    # end and runs its last 30 % toward the cameras, which see that stretch as a stub.
+    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+    views = [_view(_cable_3d(), T) for T in Ts]
+    knots = clamped_knots(12)
+    flat = np.stack([np.linspace(0.30, 0.42, 12), np.full(12, 0.01), np.full(12, 0.01)], axis=1)
+    share, _ = sightline_share(views, knots, flat)
+    assert share == 0.0
+    rising = flat.copy()
+    rising[8:, 0] = 0.39  # the last control points straight up, toward the camera at x = 0.36–0.40
+    rising[8:, 2] = 0.01 + 0.03 * np.arange(1, 5)
+    share, k = sightline_share(views, knots, rising)
+    assert 0.15 < share < 0.45 and k in (0, 1, 2)
+    assert sightline_share(views, knots, rising, max_deg=1.0)[0] < share
+    # triangulate_cable applies it last: the flat cable's exact views pass; with the limit at 0 % and the angle
+    # at 90°, every stretch is "along a line of sight" and the shape is refused with that reason.
+    assert triangulate_cable(views).ok
+    refused = triangulate_cable(views, sightline_deg=90.0, max_sightline_share=0.0)
+    assert not refused.ok and "line of sight" in refused.reason and "farther apart" in refused.reason
