@@ -68,13 +68,21 @@ class AttemptSink(Protocol):
 
 
 class _NullSink:
-    """Used when a tree is ticked without a runner: artifacts go to a temporary folder."""
+    """Used when a tree is ticked without a runner: artifacts go to a temporary folder, made when the first one
+    is asked for (every skill starts with one of these until a runner sets its own: made up front, each skill
+    built left an empty folder behind)."""
 
     def __init__(self) -> None:
-        import tempfile
-
-        self.dir = Path(tempfile.mkdtemp(prefix="harnesscell-"))
+        self._dir: Path | None = None
         self.records: list[AttemptRecord] = []
+
+    @property
+    def dir(self) -> Path:
+        if self._dir is None:
+            import tempfile
+
+            self._dir = Path(tempfile.mkdtemp(prefix="harnesscell-"))
+        return self._dir
 
     def artifact_path(self, record: AttemptRecord, filename: str) -> Path:
         return self.dir / f"{len(self.records)}-{filename}"

@@ -126,3 +126,19 @@ def test_bad_params_are_refused_when_built(cls, params):
     with pytest.raises(Exception) as e:
         cls(params)
     assert "validation error" in str(e.value)
+
+
+def test_a_skill_without_a_runner_makes_its_artifact_folder_only_when_it_writes_one(tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    (tmp_path / "cell").mkdir()
+    cell = open_fake_cell(tmp_path / "cell")
+    tick_until_done(Wait({"seconds": 0.1}), cell)  # a skill built, set up and run: no artifact, no folder
+    assert list((tmp_path / "tmp").iterdir()) == []
+    _, [rec] = tick_until_done(Capture({"camera": "gripper"}), cell)
+    assert rec.outcome == "success"
+    [folder] = (tmp_path / "tmp").iterdir()
+    assert folder.name.startswith("harnesscell-") and {p for _, p in rec.artifacts} == {
+        str(p) for p in folder.iterdir()}
