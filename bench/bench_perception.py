@@ -622,8 +622,9 @@ def bench_tip(segmenter, trials=30, seed=9):
         wire = grasped_wire(r.instances if r.ok else [], rgb, fingers_px, (1.0, 0.0))
         # The tip's point and direction fitted to the mask's pixels; the paper's spline tangent alongside.
         photo = None if method == "truth" else rgb  # the truth rows: the exact mask's geometry alone
-        tip = select_tip([wire], toward=(1.0, 0.0), mask=r.mask, rgb=photo) if wire is not None else None
-        tip_sp = select_tip([wire], toward=(1.0, 0.0)) if wire is not None else None
+        tip = (select_tip([wire], toward=(1.0, 0.0), mask=r.mask, rgb=photo, grasp_px=fingers_px)
+               if wire is not None else None)
+        tip_sp = select_tip([wire], toward=(1.0, 0.0), grasp_px=fingers_px) if wire is not None else None
         # Side camera: a scaled orthographic view of the x–z plane, 3–5 px per mm.
         spx = rng.uniform(3.0, 5.0) * 1000
         side_px = np.array([100.0, 240.0]) + np.stack([curve_g[:, 0], -curve_g[:, 2]], 1) * spx
@@ -636,8 +637,9 @@ def bench_tip(segmenter, trials=30, seed=9):
         rs = _perceive(side_rgb, segmenter, side_mask)
         inst = grasped_wire(rs.instances if rs.ok else [], side_rgb, side_px[0], (1.0, 0.0))
         photo = None if method == "truth" else side_rgb
-        stip = select_tip([inst], toward=(1.0, 0.0), mask=rs.mask, rgb=photo) if inst is not None else None
-        stip_sp = select_tip([inst], toward=(1.0, 0.0)) if inst is not None else None
+        stip = (select_tip([inst], toward=(1.0, 0.0), mask=rs.mask, rgb=photo, grasp_px=side_px[0])
+                if inst is not None else None)
+        stip_sp = select_tip([inst], toward=(1.0, 0.0), grasp_px=side_px[0]) if inst is not None else None
         if not (tip and tip.ok and stip and stip.ok):
             fails += 1
             continue

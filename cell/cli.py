@@ -274,7 +274,7 @@ def perceive_tip_cmd(images, grasp, toward, out_dir, as_json, overlay, segmenter
         t0 = time.perf_counter()
         found = res.instances if res.ok else []
         wire = grasped_wire(found, rgb, np.array(g), t)
-        tip = select_tip([wire], toward=t, mask=res.mask, rgb=rgb) if wire is not None else None
+        tip = select_tip([wire], toward=t, mask=res.mask, rgb=rgb, grasp_px=g) if wire is not None else None
         tip_ms = (time.perf_counter() - t0) * 1e3
         ok = tip is not None and tip.ok
         doc = {"image": str(path), "width": w, "height": h, "ok": ok,

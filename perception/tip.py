@@ -240,10 +240,13 @@ def fit_end_to_mask(mask: np.ndarray, tip_px: np.ndarray, direction_px: np.ndarr
 
 def select_tip(instances: list[CableInstance], toward: tuple[float, float] = (0.0, -1.0),
                instance_index: int | None = None, mask: np.ndarray | None = None,
-               rgb: np.ndarray | None = None) -> TipEstimate:
+               rgb: np.ndarray | None = None, grasp_px: np.ndarray | None = None) -> TipEstimate:
     """The endpoint farthest along `toward` (px direction; (0, −1) = minimum row) and its outward direction.
 
     instance_index: restrict to one instance (e.g. the grasped cable); None = search all endpoints.
+    grasp_px: where the wire is held (`grasped_wire`'s grasp); when given, only each instance's end farther from
+    it competes — a grasped wire's free end, also where the wire curves back against `toward` (its held end may
+    lie farther along it).
     mask: the cable mask the instances came from; when given, the chosen end's point and direction are refined
     from the mask's pixels (`fit_end_to_mask`) — the endpoint is still chosen from the splines. rgb: the photo
     they came from; when given, from the wire's own pixels at that end on the photo (`end_pixels`; the mask's
@@ -255,11 +258,16 @@ def select_tip(instances: list[CableInstance], toward: tuple[float, float] = (0.
     if not np.isfinite(t).all() or np.linalg.norm(t) < 1e-9:
         return TipEstimate(ok=False, reason=f"toward={toward!r} is not a direction")
     idxs = range(len(instances)) if instance_index is None else [instance_index]
+    g = None if grasp_px is None else np.asarray(grasp_px, float).reshape(2)
     best = None
     for i in idxs:
         if not 0 <= i < len(instances):
             return TipEstimate(ok=False, reason=f"instance_index {i} out of range (have {len(instances)})")
-        for at_start in (True, False):
+        ends = (True, False)
+        if g is not None:
+            near = np.linalg.norm(instances[i].endpoints - g, axis=1)
+            ends = (bool(near[0] > near[1]),)  # the free end: the start where the end lies nearer the grasp
+        for at_start in ends:
             p, d = tip_of(instances[i], at_start)
             score = float(p @ t)
             if best is None or score > best[0]:

@@ -46,6 +46,21 @@ def test_tip_is_the_endpoint_with_the_minimum_row_and_points_out_of_the_cable():
     assert not select_tip([inst], instance_index=3).ok
 
 
+
+def test_a_grasped_wire_that_curves_back_has_its_tip_at_its_free_end():
+    # Held at (200, 200), the wire leaves down and to the left and curves round and up past the fingers: its
+    # free end, (300, 150), lies less far along the direction it leaves in than the held end does.
+    way = np.array([[300.0, 150.0], [300, 300], [220, 320], [180, 260], [200, 200]])  # from the free end
+    s = np.linspace(0, 1, 200)
+    k = np.linspace(0, 1, len(way))
+    inst = _inst(np.stack([np.interp(s, k, way[:, 0]), np.interp(s, k, way[:, 1])], axis=1))
+    toward = (-0.5, 1.0)
+    held = select_tip([inst], toward=toward)
+    np.testing.assert_allclose(held.point_px, [200, 200], atol=1e-6)  # by `toward` alone: the held end
+    free = select_tip([inst], toward=toward, grasp_px=np.array([201.0, 199.0]))
+    np.testing.assert_allclose(free.point_px, inst.points[0], atol=1e-6)
+    assert free.direction_px @ (inst.points[0] - inst.points[5]) > 0  # pointing out of the wire there
+
 def test_gripper_camera_correction_recovers_the_tip_offset_and_angle():
     # Camera 0.12 m behind the gripper origin along z_g, looking along +z_g, image x = x_g, image y = y_g.
     T_grip_cam = np.eye(4)
