@@ -527,7 +527,7 @@ def _perceive(rgb, segmenter, truth_mask=None):
     return perceive_dlo(rgb, segmenter=segmenter, method="learned" if segmenter is not None else "classical")
 
 
-def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
+def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03, photo_check=True):
     """The ways of combining the views on the same renders: the paper's eqs. 2–4 (arc-length/epipolar
     matching, ray intersection, eq. 4 fit: `refine=False`), with the n-view reprojection refinement, and with
     each view's cable re-centred on the photo first (`centre_on_image`, as scan_cable does). Each view's cable is
@@ -542,7 +542,7 @@ def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
         for _ in track(range(trials), description=f"shape3d/{n_views} views", console=console):
             curve = random_cable_3d(rng)
             height = rng.uniform(0.25, 0.35)
-            views, centred = [], []
+            views, centred, photos, cameras = [], [], [], []
             for v in range(n_views):
                 off = rng.uniform(-baseline, baseline, 2) if v else np.zeros(2)
                 T = _look_down(off[0], off[1], height + rng.uniform(-0.02, 0.02), yaw=rng.uniform(-0.2, 0.2),
@@ -552,7 +552,10 @@ def bench_shape3d(segmenter, trials=20, seed=5, baseline=0.03):
                 found = r.instances[:4] if r.ok else []  # the longest few: `match_views` finds the cable among them
                 views.append([View(inst, K640, T) for inst in found])
                 centred.append([View(centre_on_image(inst, rgb), K640, T) for inst in found])
-            views, centred = match_views(views), match_views(centred)
+                photos.append(rgb if photo_check else None)
+                cameras.append((K640, T))
+            views = match_views(views, photos=photos, cameras=cameras)
+            centred = match_views(centred, photos=photos, cameras=cameras)
             for m, refine, on_photo in methods:
                 errs, fails, ends = res[m]
                 vs = centred if on_photo else views
@@ -874,6 +877,8 @@ def main():
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads for the accuracy parts")
     ap.add_argument("--baseline", type=float, default=0.03, help="shape3d: views offset up to ± this (m)")
+    ap.add_argument("--no-photo-check", action="store_true",
+                    help="shape3d: match_views on the instances alone, without confirming on the photos")
     ap.add_argument("--segmenters", default="learned,classical,auto",
                     help="which segmenters the 2D parts compare (auto: perceive_dlo's choice per image)")
     ap.add_argument("--geometry-mask", choices=["learned", "classical", "truth", "all"], default="all",
@@ -923,7 +928,7 @@ def main():
     geo_names = ["truth", "learned", "classical"] if args.geometry_mask == "all" else [args.geometry_mask]
     if args.part in ("all", "shape3d"):
         for g in geo_names:
-            bench_shape3d(geo[g], trials=args.trials, baseline=args.baseline)
+            bench_shape3d(geo[g], trials=args.trials, baseline=args.baseline, photo_check=not args.no_photo_check)
     if args.part in ("all", "tip"):
         for g in geo_names:
             bench_tip(geo[g], trials=args.trials)

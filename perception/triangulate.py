@@ -433,7 +433,8 @@ def _pair_points(a: View, b: View, u: np.ndarray) -> np.ndarray | None:
 
 
 def match_views(options: list[list[View]], max_candidates: int = 4, max_px: float = 4.0,
-                min_views: int = 3, n_samples: int = 30) -> list[View]:
+                min_views: int = 3, n_samples: int = 30, photos: list[np.ndarray | None] | None = None,
+                min_support: float = 0.8, cameras: list[tuple[np.ndarray, np.ndarray]] | None = None) -> list[View]:
     """One cable across views: of each view's candidates (`options[k]`: the instances seen by view k, each a
     `View` with that view's camera), the ones that show one 3D curve, for `triangulate_cable`.
 
@@ -447,13 +448,25 @@ def match_views(options: list[list[View]], max_candidates: int = 4, max_px: floa
     A set of fewer than `min_views` views (where that many have candidates) is not evidence of anything — a
     pair that no third view confirms may be two pieces of clutter —, and each view's longest instance is
     returned instead, for `triangulate_cable`'s checks to judge as before (empty when no view has a
-    candidate)."""
+    candidate).
+
+    photos (per view, its RGB photo, or None): a view whose instances do not show the pair's curve — the
+    segmenter missed the cable there, or found only clutter — confirms it on the photo itself where the curve,
+    projected there, runs along a cable: at least `min_support` of it differs in colour from the surface on both
+    sides (`contrast_support`, the instance stage's own test). The view then joins the set with the projected
+    curve re-centred on its photo (`centre_on_image`) as its cable; a set counts such views after those that
+    hold an instance. cameras (per view, (K, T_base_cam)): for views with no candidate at all, whose camera
+    `options` cannot carry; without it those views are not tried."""
     u = np.linspace(0.0, 1.0, n_samples)
     opts = [sorted(o, key=lambda v: -v.instance.length_px)[:max_candidates] for o in options]
     seen = [k for k, o in enumerate(opts) if o]
     longest = [opts[k][0] for k in seen]
     if len(seen) < 2:
         return longest
+    photos = list(photos) if photos is not None else [None] * len(opts)
+    cams = [(o[0].K, o[0].T_base_cam, o[0].dist) if o else
+            ((cameras[k][0], cameras[k][1], None) if cameras is not None else None) for k, o in enumerate(opts)]
+    checkable = [k for k in range(len(opts)) if k in seen or (photos[k] is not None and cams[k] is not None)]
     best = None
     for i, r in enumerate(seen):
         for s in seen[i + 1:]:
@@ -463,23 +476,52 @@ def match_views(options: list[list[View]], max_candidates: int = 4, max_px: floa
                     if X is None:
                         continue
                     chosen = {r: a, s: b}
-                    for k in seen:
+                    on_photo = 0
+                    for k in checkable:
                         if k in chosen:
                             continue
-                        v = opts[k][0]
-                        px = project_points(X, v.K, v.T_base_cam)
-                        d = [float(np.median(point_to_polyline(px, c.instance.points)[0])) for c in opts[k]]
-                        j = int(np.argmin(d))
-                        if d[j] <= max_px:
-                            chosen[k] = opts[k][j]
-                    key = (len(chosen), sum(v.instance.length_px for v in chosen.values()))
+                        K, T, dist = cams[k]
+                        px = project_points(X, K, T)
+                        if opts[k]:
+                            d = [float(np.median(point_to_polyline(px, c.instance.points)[0])) for c in opts[k]]
+                            j = int(np.argmin(d))
+                            if d[j] <= max_px:
+                                chosen[k] = opts[k][j]
+                                continue
+                        if photos[k] is not None:
+                            found = _confirmed_on_photo(px, photos[k], 0.5 * (a.instance.radius_px + b.instance.radius_px),
+                                                        min_support)
+                            if found is not None:
+                                chosen[k] = View(found, K, T, dist)
+                                on_photo += 1
+                    key = (len(chosen), len(chosen) - on_photo, sum(v.instance.length_px for v in chosen.values()))
                     if best is None or key > best[0]:
                         best = (key, chosen)
-            if best is not None and best[0][0] == len(seen):
+            if best is not None and best[0][1] == len(checkable):
                 return [best[1][k] for k in sorted(best[1])]
-    if best is None or best[0][0] < min(min_views, len(seen)):
+    if best is None or best[0][0] < min(min_views, len(checkable)):
         return longest
     return [best[1][k] for k in sorted(best[1])]
+
+
+def _confirmed_on_photo(px: np.ndarray, rgb: np.ndarray, radius_px: float, min_support: float,
+                        min_contrast: float = 12.0) -> CableInstance | None:
+    """A curve projected into a photo (ordered px), as the cable there — re-centred on the photo — when at least
+    `min_support` of it runs along a cable on the photo (`contrast_support`); None when it does not, or leaves
+    the photo."""
+    from perception.dlo import centre_on_image
+    from perception._photo_sampling import contrast_support
+
+    h, w = rgb.shape[:2]
+    if len(px) < 2 or not np.isfinite(px).all() or not ((px >= 0).all() and (px[:, 0] < w).all() and (px[:, 1] < h).all()):
+        return None
+    length = float(np.linalg.norm(np.diff(px, axis=0), axis=1).sum())
+    inst = CableInstance(points=px, radius_px=max(float(radius_px), 1.0), length_px=length)
+    dense = CableInstance(points=inst.sample(max(int(length / 2.0), 2)), radius_px=inst.radius_px, length_px=length)
+    support, _ = contrast_support([dense], rgb, min_contrast)
+    if support[0] < min_support:
+        return None
+    return centre_on_image(dense, rgb)
 
 
 def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, refine_iterations: int = 4,

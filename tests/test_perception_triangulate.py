@@ -20,6 +20,7 @@ from perception.triangulate import (
     sightline_share,
     triangulate_cable,
 )
+from perception.curves import point_to_polyline
 from perception.types import CableInstance
 
 K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
@@ -195,6 +196,43 @@ def test_the_cable_is_the_instance_every_view_agrees_on_not_each_views_longest()
     assert match_views([[], [cable[1]]]) == [cable[1]]
     assert match_views([[], []]) == []
 
+
+
+def _photo_of(curves_px: list[np.ndarray], surface=(200, 200, 190), wire=(150, 40, 40), radius: int = 3):
+    """A 640×480 photo of wires (px polylines) on a plain surface, lightly blurred."""
+    import cv2
+
+    img = np.full((480, 640, 3), surface, np.uint8)
+    for px in curves_px:
+        cv2.polylines(img, [np.round(px * 4).astype(np.int32)], False, wire, 2 * radius, cv2.LINE_AA, shift=2)
+    return cv2.GaussianBlur(img, (3, 3), 0.8)
+
+
+def test_a_view_whose_segmentation_missed_the_cable_confirms_it_on_its_photo():
+    # Views 1 and 2 hold the cable; view 0's segmenter found only a piece of clutter, though its photo shows the
+    # wire. Without the photos that pair is no evidence (each view's longest, refused); with them, view 0's
+    # photo confirms the pair's curve and gives the view its cable, re-centred on the photo.
+    curve = _cable_3d()
+    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.38, 0.02, 0.30, yaw=0.15), _look_down(0.35, -0.02, 0.29)]
+    cable = [_view(curve, T) for T in Ts]
+    line = np.stack([np.linspace(60, 200, 100), np.linspace(400, 430, 100)], axis=1)
+    junk = View(CableInstance(points=line, radius_px=3.0, length_px=143.0), K, Ts[0])
+    options = [[junk], [cable[1]], [cable[2]]]
+    photos = [_photo_of([cable[0].instance.points, line]), None, None]
+    cameras = [(K, T) for T in Ts]
+    assert [id(v) for v in match_views(options)] == [id(junk), id(cable[1]), id(cable[2])]
+    chosen = match_views(options, photos=photos, cameras=cameras)
+    assert len(chosen) == 3 and chosen[1] is cable[1] and chosen[2] is cable[2]
+    assert np.median(point_to_polyline(chosen[0].instance.points, cable[0].instance.points)[0]) < 0.5
+    shape = triangulate_cable(chosen)
+    assert shape.ok and _rms_to(shape, curve) < 1e-3
+    # A view with no candidate at all is checked the same way, given its camera; without one it is left out.
+    assert len(match_views([[], options[1], options[2]], photos=photos, cameras=cameras)) == 3
+    assert len(match_views([[], options[1], options[2]], photos=photos)) == 2
+    # A photo that shows no wire there confirms nothing: the pair stays unconfirmed, as without photos.
+    blank = [_photo_of([line]), None, None]
+    assert [id(v) for v in match_views(options, photos=blank, cameras=cameras)] == [id(junk), id(cable[1]),
+                                                                                   id(cable[2])]
 
 def _rms_to(shape, curve: np.ndarray) -> float:
     est = shape.evaluate(400)
