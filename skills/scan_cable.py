@@ -35,7 +35,8 @@ class ScanCable(Skill):
     ``nearest`` (the instance with an endpoint nearest to where ``expected_tip``, base-frame metres, projects) or
     ``agreed`` (where neither is known: of each view's four longest instances, the ones that all views show as
     one 3D curve, `perception.triangulate.match_views` — a wire among clutter and edges that no second view
-    sees in the same place; of two wires, either).
+    sees in the same place; of two wires, either; a view whose segmentation missed the wire that two others
+    agree on takes it off its photo).
     Each view's cable is re-centred on the photo (``centre_on_image``) and cut by ``frame_trim_px`` where it ends
     at the image frame (there the view stops, not the wire) before the views are triangulated.
     A shape shorter than ``min_length_m``, higher than ``max_height_m`` above the anchor frame (the table) or
@@ -93,6 +94,7 @@ class ScanCable(Skill):
         except ConfigError:
             anchor = None
         options: list[list[View]] = []  # per view that saw a cable: the candidates (one, but for rule agreed)
+        photos, cameras = [], []  # rule agreed: per view (every one), its photo and camera, for match_views
         colours: dict[int, tuple] = {}  # each candidate's colour on its photo, by id of its View
         t_perception = 0.0
         first_image = None
@@ -108,7 +110,12 @@ class ScanCable(Skill):
             t_perception += time.perf_counter() - t0
             if first_image is None:
                 first_image = (frame, res)
+            if p.rule == "agreed":
+                photos.append(frame.rgb)
+                cameras.append((frame.K, frame.T_base_cam))
             if not res.ok or not res.instances:
+                if p.rule == "agreed":  # the other views may still find the wire on this photo (match_views)
+                    options.append([])
                 continue
             if p.rule == "agreed":  # the cable is chosen across the views, below
                 found = sorted(res.instances, key=lambda c: -c.length_px)[:4]
@@ -125,7 +132,8 @@ class ScanCable(Skill):
                 cands.append(View(instance=inst, K=frame.K, T_base_cam=frame.T_base_cam, dist=frame.dist))
                 colours[id(cands[-1])] = instance_colour(inst, frame.rgb)
             options.append(cands)
-        views = match_views(options) if p.rule == "agreed" else [o[0] for o in options]
+        views = (match_views(options, photos=photos, cameras=cameras) if p.rule == "agreed"
+                 else [o[0] for o in options])
         self._save_overlay(first_image, views[:1])
         self.measure(views_found=len(views), perception_ms=round(1000 * t_perception, 1))
         if len(views) < 2:
@@ -139,7 +147,8 @@ class ScanCable(Skill):
             self.fail("shape_not_found", shape.reason or "triangulation failed")
         points = orient_to_tip(shape.evaluate(300), anchor)
         diameter = cable_diameter_m(views, points)
-        colour = tuple(np.median([colours[id(v)] for v in views], axis=0).tolist())
+        # The colour of the views that hold an instance (a view match_views confirmed on its photo holds none).
+        colour = tuple(np.median([colours[id(v)] for v in views if id(v) in colours], axis=0).tolist())
         model = CableModel(points=points, shape=shape, colour=colour, diameter_m=diameter)
         z = points[:, 2] - (anchor[2] if anchor is not None else 0.0)
         height, depth = float(np.max(z)), float(np.max(-z))
