@@ -105,8 +105,10 @@ def end_pixels(rgb: np.ndarray, instance: CableInstance, end_px: np.ndarray, dir
     one radius + 4.5 px to the side of the nearest centreline point, on the pixel's side (Lab, L weighted 0.6, as
     everywhere in the instance stage). A segmenter's mask is a blurred, resampled copy of the wire's outline
     (a network's fades before a cut end and leans toward the brighter side); the photo at its own resolution,
-    split by the two colours that meet there, is the outline itself. None where the wire's colour is within
-    `min_contrast` of the surface's on either side (the split would be noise).
+    split by the two colours that meet there, is the outline itself. The wire is the part of that split joined
+    to the instance's centreline, opened by 3×3 px first (a textured surface's specks of the wire's colour past
+    the end would otherwise carry the tip on). None where the wire's colour is within `min_contrast` of the
+    surface's on either side (the split would be noise).
     """
     h, w = rgb.shape[:2]
     r = max(float(instance.radius_px), 1.0)
@@ -150,8 +152,16 @@ def end_pixels(rgb: np.ndarray, instance: CableInstance, end_px: np.ndarray, dir
     surface = np.where(side[:, None], left[j], right[j])
     c = lab[ys, xs]
     is_wire = np.linalg.norm(c - wire, axis=1) < np.linalg.norm(c - surface, axis=1)
+    # The wire is one piece: specks of a textured or noisy surface that happen to lie nearer the wire's colour
+    # (alone, or as a fringe a px wide) are opened away, and only what stays joined to the wire's body is kept.
+    local = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    local[ys[is_wire], xs[is_wire]] = 1
+    local = cv2.morphologyEx(local, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    _, parts = cv2.connectedComponents(local, connectivity=8)
+    body = np.clip(np.round(line[:len(line) - len(past)] - [x0, y0]).astype(int), 0, [x1 - x0 - 1, y1 - y0 - 1])
+    keep = np.setdiff1d(np.unique(parts[body[:, 1], body[:, 0]]), [0])
     out = np.zeros((h, w), bool)
-    out[ys[is_wire] + y0, xs[is_wire] + x0] = True
+    out[y0:y1, x0:x1] = np.isin(parts, keep)
     return out
 
 

@@ -210,6 +210,25 @@ def test_the_tip_read_off_the_photo_where_the_mask_is_a_blurred_copy_of_the_wire
         select_tip([inst], toward=(1.0, 0.0), mask=skewed, rgb=rgb[..., 0])
 
 
+
+def test_specks_of_the_wires_colour_past_its_end_do_not_carry_the_tip_on():
+    # A grainy surface with a few px of the wire's colour scattered just past the cut end (and one 2×2 fleck):
+    # the wire's pixels are the piece joined to it, so the tip stays at the cut end.
+    rgb, centre, mask = _stick_out(angle_deg=5.0)
+    rng = np.random.default_rng(3)
+    grainy = np.clip(rgb.astype(int) + rng.normal(0, 6, rgb.shape), 0, 255).astype(np.uint8)
+    end, d = centre[-1], (centre[-1] - centre[-2]) / np.linalg.norm(centre[-1] - centre[-2])
+    for k in (4, 7, 9, 12):
+        x, y = np.round(end + k * d + rng.uniform(-2, 2, 2)).astype(int)
+        grainy[y, x] = (40, 60, 150)
+    x, y = np.round(end + 6 * d).astype(int)
+    grainy[y:y + 2, x:x + 2] = (40, 60, 150)
+    inst = extract_instances(mask).instances[0]
+    on_photo = select_tip([inst], toward=(1.0, 0.0), mask=mask, rgb=grainy)
+    assert np.linalg.norm(on_photo.point_px - end) < 1.0
+    own = end_pixels(grainy, inst, on_photo.point_px, on_photo.direction_px)
+    assert own is not None and not own[:, int(round(end[0])) + 3:].any()  # nothing 3 px or more past the end
+
 def test_tip_direction_follows_a_curved_end():
     # A circular arc of radius 200 px ending at angle 0: the tangent there is exactly +y (out of the cable).
     a = np.linspace(-1.0, 0.0, 300)
