@@ -68,18 +68,18 @@ def tip_of(instance: CableInstance, at_start: bool, tangent_window_px: float | N
     if nd < 1e-9:
         d, nd = p[0] - p[-1], np.linalg.norm(p[0] - p[-1]) + 1e-12
     p0, d0 = p[0], d / nd
-    if rgb is not None:
-        own = end_pixels(_check_photo(rgb), instance, p0, d0)
-        mask = own if own is not None else mask
+    own = end_pixels(_check_photo(rgb), instance, p0, d0) if rgb is not None else None
+    mask = own if own is not None else mask
     if mask is not None:
         fit = fit_end_to_mask(mask, p0, d0, instance.radius_px, centreline=instance.points, max_window_px=0.6 * L)
         if fit is not None:
             tip, direction = fit
             ahead = float((p0 - tip) @ direction)
-            if ahead > 0.0 and clear_of_mask(mask, p0):
+            if own is None and ahead > 0.0 and clear_of_mask(mask, p0):
                 # The end lies past the mask: the instance stage walked on along the photo where the segmenter
                 # lost the wire's last millimetres (`perception.dlo`, `follow_the_photo`). The mask still gives
-                # the direction and the line; the walk says how far the wire goes along it.
+                # the direction and the line; the walk says how far the wire goes along it. The photo's own
+                # pixels are the wire's outline there, the end included: where they stop, the wire does.
                 tip = tip + ahead * direction
             return tip, direction
     return p0, d0
@@ -160,8 +160,23 @@ def end_pixels(rgb: np.ndarray, instance: CableInstance, end_px: np.ndarray, dir
     _, parts = cv2.connectedComponents(local, connectivity=8)
     body = np.clip(np.round(line[:len(line) - len(past)] - [x0, y0]).astype(int), 0, [x1 - x0 - 1, y1 - y0 - 1])
     keep = np.setdiff1d(np.unique(parts[body[:, 1], body[:, 0]]), [0])
+    kept = np.isin(parts[ys, xs], keep)
+    # Where the piece narrows to under half the wire's width for 3 px running, past the last 4 radii's start,
+    # the wire has ended: what runs on is the surface (a dark stripe, a shadow) touching its end.
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
+    a = np.floor(along[j] + ((pix - line[j]) * t[j]).sum(axis=1)).astype(int)
+    width = np.bincount(a[kept].clip(0), minlength=int(along[-1]) + 2)
+    end_s = along[len(line) - len(past) - 1]
+    body_w = width[:max(int(end_s - 4.0 * r), 1)]
+    if body_w.size and np.median(body_w) > 0:
+        narrow = width < 0.5 * np.median(body_w)
+        run = narrow[:-2] & narrow[1:-1] & narrow[2:]
+        start = max(int(end_s - 4.0 * r), 0)
+        cut = np.flatnonzero(run[start:])
+        if cut.size:
+            kept &= a < start + cut[0]
     out = np.zeros((h, w), bool)
-    out[y0:y1, x0:x1] = np.isin(parts, keep)
+    out[ys[kept] + y0, xs[kept] + x0] = True
     return out
 
 

@@ -229,6 +229,21 @@ def test_specks_of_the_wires_colour_past_its_end_do_not_carry_the_tip_on():
     own = end_pixels(grainy, inst, on_photo.point_px, on_photo.direction_px)
     assert own is not None and not own[:, int(round(end[0])) + 3:].any()  # nothing 3 px or more past the end
 
+
+def test_the_photos_wire_ends_where_it_ends_not_where_a_walk_or_a_stripe_runs_on():
+    # The instance runs 15 px on past the drawn wire's cut end (a walk that went too far), and a thin dark
+    # stripe, 3 px wide (a third of the wire) and nearer its colour than the surface's, touches the end and runs on.
+    # The wire's own pixels stop at the cut end, and so does the tip.
+    rgb, centre, mask = _stick_out(angle_deg=0.0)
+    end = centre[-1]
+    rgb[int(end[1]) - 1:int(end[1]) + 2, int(end[0]):int(end[0]) + 40] = (60, 70, 130)
+    long = _inst(np.vstack([centre, end + np.arange(1.0, 16.0)[:, None] * [1.0, 0.0]]))
+    long.radius_px = 4.5
+    tip = select_tip([long], toward=(1.0, 0.0), mask=_tube_mask(long.points, 4.5), rgb=rgb)
+    assert abs(tip.point_px[0] - end[0]) < 1.5 and abs(tip.point_px[1] - end[1]) < 1.0
+    own = end_pixels(rgb, long, long.points[-1], np.array([1.0, 0.0]))
+    assert own is not None and not own[:, int(end[0]) + 3:].any()
+
 def test_tip_direction_follows_a_curved_end():
     # A circular arc of radius 200 px ending at angle 0: the tangent there is exactly +y (out of the cable).
     a = np.linspace(-1.0, 0.0, 300)
