@@ -443,8 +443,9 @@ def match_views(options: list[list[View]], max_candidates: int = 4, max_px: floa
     clutter meets the cable's rays within a millimetre —, so it takes a third: each candidate pair of two
     views (their `max_candidates` longest) is triangulated at matching arc-length fractions, and the curve
     projected into every other view; there, the candidate whose polyline it lies on (median distance within
-    `max_px`) joins the set. The set with the most views wins, then the longest in px. Pairs are tried from the
-    first views on until a set holds every view that has a candidate. Returns the chosen views in view order.
+    `max_px`) joins the set. The set with the most views wins, then the one with the most views holding an
+    instance (see `photos`), then the longest in px. Pairs are tried from the first views on until a set holds
+    an instance of every view that can be asked. Returns the chosen views in view order.
     A set of fewer than `min_views` views (where that many have candidates) is not evidence of anything — a
     pair that no third view confirms may be two pieces of clutter —, and each view's longest instance is
     returned instead, for `triangulate_cable`'s checks to judge as before (empty when no view has a
@@ -477,23 +478,13 @@ def match_views(options: list[list[View]], max_candidates: int = 4, max_px: floa
                         continue
                     chosen = {r: a, s: b}
                     on_photo = 0
+                    radius = 0.5 * (a.instance.radius_px + b.instance.radius_px)
                     for k in checkable:
-                        if k in chosen:
-                            continue
-                        K, T, dist = cams[k]
-                        px = project_points(X, K, T)
-                        if opts[k]:
-                            d = [float(np.median(point_to_polyline(px, c.instance.points)[0])) for c in opts[k]]
-                            j = int(np.argmin(d))
-                            if d[j] <= max_px:
-                                chosen[k] = opts[k][j]
-                                continue
-                        if photos[k] is not None:
-                            found = _confirmed_on_photo(px, photos[k], 0.5 * (a.instance.radius_px + b.instance.radius_px),
-                                                        min_support)
-                            if found is not None:
-                                chosen[k] = View(found, K, T, dist)
-                                on_photo += 1
+                        if k not in chosen:
+                            view, from_photo = _showing(X, opts[k], cams[k], photos[k], radius, max_px, min_support)
+                            if view is not None:
+                                chosen[k] = view
+                                on_photo += from_photo
                     key = (len(chosen), len(chosen) - on_photo, sum(v.instance.length_px for v in chosen.values()))
                     if best is None or key > best[0]:
                         best = (key, chosen)
@@ -502,6 +493,22 @@ def match_views(options: list[list[View]], max_candidates: int = 4, max_px: floa
     if best is None or best[0][0] < min(min_views, len(checkable)):
         return longest
     return [best[1][k] for k in sorted(best[1])]
+
+
+def _showing(X: np.ndarray, candidates: list[View], camera: tuple, photo: np.ndarray | None, radius_px: float,
+             max_px: float, min_support: float) -> tuple[View | None, bool]:
+    """One view's cable for a 3D curve X (M×3) projected into it: the candidate it lies on (median distance within
+    `max_px`), else — given the view's photo — the curve re-centred on the photo where the photo shows a cable
+    along it (`_confirmed_on_photo`), else None; and whether it came from the photo."""
+    K, T, dist = camera
+    px = project_points(X, K, T)
+    if candidates:
+        d = [float(np.median(point_to_polyline(px, c.instance.points)[0])) for c in candidates]
+        j = int(np.argmin(d))
+        if d[j] <= max_px:
+            return candidates[j], False
+    found = _confirmed_on_photo(px, photo, radius_px, min_support) if photo is not None else None
+    return (View(found, K, T, dist), True) if found is not None else (None, False)
 
 
 def _confirmed_on_photo(px: np.ndarray, rgb: np.ndarray, radius_px: float, min_support: float,
@@ -513,7 +520,7 @@ def _confirmed_on_photo(px: np.ndarray, rgb: np.ndarray, radius_px: float, min_s
     from perception._photo_sampling import contrast_support
 
     h, w = rgb.shape[:2]
-    if len(px) < 2 or not np.isfinite(px).all() or not ((px >= 0).all() and (px[:, 0] < w).all() and (px[:, 1] < h).all()):
+    if len(px) < 2 or not np.isfinite(px).all() or (px < 0).any() or (px >= [w, h]).any():
         return None
     length = float(np.linalg.norm(np.diff(px, axis=0), axis=1).sum())
     inst = CableInstance(points=px, radius_px=max(float(radius_px), 1.0), length_px=length)
