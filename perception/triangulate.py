@@ -458,6 +458,10 @@ def match_views(options: list[list[View]], max_candidates: int = 4, max_px: floa
     curve re-centred on its photo (`centre_on_image`) as its cable; a set counts such views after those that
     hold an instance. cameras (per view, (K, T_base_cam)): for views with no candidate at all, whose camera
     `options` cannot carry; without it those views are not tried."""
+    for name, given in (("photos", photos), ("cameras", cameras)):
+        if given is not None and len(given) != len(options):
+            raise ValueError(f"match_views: {len(given)} {name} for {len(options)} views (one per view, None where "
+                             "there is none)")
     u = np.linspace(0.0, 1.0, n_samples)
     opts = [sorted(o, key=lambda v: -v.instance.length_px)[:max_candidates] for o in options]
     seen = [k for k, o in enumerate(opts) if o]
@@ -466,7 +470,8 @@ def match_views(options: list[list[View]], max_candidates: int = 4, max_px: floa
         return longest
     photos = list(photos) if photos is not None else [None] * len(opts)
     cams = [(o[0].K, o[0].T_base_cam, o[0].dist) if o else
-            ((cameras[k][0], cameras[k][1], None) if cameras is not None else None) for k, o in enumerate(opts)]
+            ((cameras[k][0], cameras[k][1], None) if cameras is not None and cameras[k] is not None else None)
+            for k, o in enumerate(opts)]
     checkable = [k for k in range(len(opts)) if k in seen or (photos[k] is not None and cams[k] is not None)]
     best = None
     for i, r in enumerate(seen):

@@ -229,7 +229,10 @@ def test_a_view_whose_segmentation_missed_the_cable_confirms_it_on_its_photo():
     # A view with no candidate at all is checked the same way, given its camera; without one it is left out.
     assert len(match_views([[], options[1], options[2]], photos=photos, cameras=cameras)) == 3
     assert len(match_views([[], options[1], options[2]], photos=photos)) == 2
+    assert len(match_views([[], options[1], options[2]], photos=photos, cameras=[None] + cameras[1:])) == 2
     # A photo that shows no wire there confirms nothing: the pair stays unconfirmed, as without photos.
+    with pytest.raises(ValueError, match="2 photos for 3 views"):
+        match_views(options, photos=photos[:2], cameras=cameras)
     blank = [_photo_of([line]), None, None]
     assert [id(v) for v in match_views(options, photos=blank, cameras=cameras)] == [id(junk), id(cable[1]),
                                                                                    id(cable[2])]
