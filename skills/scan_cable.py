@@ -41,7 +41,8 @@ class ScanCable(Skill):
     at the image frame (there the view stops, not the wire) before the views are triangulated.
     A shape shorter than ``min_length_m``, higher than ``max_height_m`` above the anchor frame (the table) or
     lower than ``max_depth_m`` below it is not believed.
-    Measures the views that saw it (``views_found``), the visible length (``length_m``), the tip position and
+    Measures the views that saw it (``views_found``; ``views_on_photo`` of them only on the photo, rule agreed),
+    the visible length (``length_m``), the tip position and
     direction (base frame), the median triangulation residual (``residual_mm``), the wire's diameter from its
     width in the views and their depth (``diameter_mm``, `perception.triangulate.cable_diameter_m`) and the
     perception time (``perception_ms``). Fails with ``cable_not_found`` when fewer than two views see a matching cable and with
@@ -135,7 +136,10 @@ class ScanCable(Skill):
         views = (match_views(options, photos=photos, cameras=cameras) if p.rule == "agreed"
                  else [o[0] for o in options])
         self._save_overlay(first_image, views[:1])
-        self.measure(views_found=len(views), perception_ms=round(1000 * t_perception, 1))
+        # views_on_photo: of those, the ones whose segmentation missed the wire and whose photo showed it where the
+        # others put it (rule agreed, `match_views`; they hold no candidate of this skill's)
+        self.measure(views_found=len(views), views_on_photo=sum(id(v) not in colours for v in views),
+                     perception_ms=round(1000 * t_perception, 1))
         if len(views) < 2:
             why = first_image[1].reason if first_image and not first_image[1].ok else "no matching cable"
             self.fail("cable_not_found", f"{len(views)} of {p.views} views saw the target cable ({why})")

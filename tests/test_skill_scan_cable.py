@@ -117,6 +117,7 @@ def test_without_a_colour_or_a_tip_the_wire_is_the_one_the_views_agree_on():
         rec = scan(c, rule="agreed")
         rms, tip, _ = _errors(c)
         assert rms < 0.001 and tip < 0.004 and rec.measurements["views_found"] == 3
+        assert rec.measurements["views_on_photo"] == 0
     finally:
         c.close()
     c = open_cell(overrides={"sim": {"cable_count": 2}})
@@ -126,5 +127,34 @@ def test_without_a_colour_or_a_tip_the_wire_is_the_one_the_views_agree_on():
         d = {name: float(np.sqrt(np.mean(point_to_polyline(model.points, c.truth.centreline(name))[0] ** 2)))
              for name in c.truth.cables}
         assert min(d.values()) < 0.002 and max(d.values()) > 0.02, d
+    finally:
+        c.close()
+
+
+
+def test_a_view_whose_segmentation_misses_the_wire_is_read_on_its_photo(monkeypatch):
+    # The second of three views' segmentation finds nothing (a segmenter that misses the wire there); the other
+    # two views agree on the wire, the second view's photo shows it where they put it, and the scan holds all
+    # three views, the shape as good as with three segmented views.
+    import skills.scan_cable as scan_cable_module
+    from perception.types import DloResult
+
+    real = scan_cable_module.perceive
+    calls = []
+
+    def misses_the_second(rgb, segmenter):
+        calls.append(1)
+        if len(calls) == 2:
+            return DloResult.failure("no cable in the image (the mask is empty)")
+        return real(rgb, segmenter)
+
+    monkeypatch.setattr(scan_cable_module, "perceive", misses_the_second)
+    c = open_cell()
+    try:
+        rec = scan(c, rule="agreed")
+        rms, tip, _ = _errors(c)
+        assert rec.outcome == "success", rec.message
+        assert rec.measurements["views_found"] == 3 and rec.measurements["views_on_photo"] == 1
+        assert rms < 0.001 and tip < 0.004
     finally:
         c.close()
