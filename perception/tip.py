@@ -137,7 +137,8 @@ def end_pixels(rgb: np.ndarray, instance: CableInstance, end_px: np.ndarray, dir
         xy = np.clip(np.round(q).astype(int), [x0, y0], [x1 - 1, y1 - 1])
         return lab[xy[:, 1] - y0, xy[:, 0] - x0]
 
-    wire = np.median(colour_at(line[:len(line) - len(past)]), axis=0)  # along the instance's own points
+    n_body = len(line) - len(past)  # the instance's own points; the rest run on past its end
+    wire = np.median(colour_at(line[:n_body]), axis=0)
     off = r + 4.5
     left, right = colour_at(line + off * nrm), colour_at(line - off * nrm)
     if min(np.median(np.linalg.norm(left - wire, axis=1)), np.median(np.linalg.norm(right - wire, axis=1))) <= min_contrast:
@@ -158,14 +159,13 @@ def end_pixels(rgb: np.ndarray, instance: CableInstance, end_px: np.ndarray, dir
     local[ys[is_wire], xs[is_wire]] = 1
     local = cv2.morphologyEx(local, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     _, parts = cv2.connectedComponents(local, connectivity=8)
-    n_body = len(line) - len(past)  # the instance's own points; the rest run on past its end
     body = np.clip(np.round(line[:n_body] - [x0, y0]).astype(int), 0, [x1 - x0 - 1, y1 - y0 - 1])
     keep = np.setdiff1d(np.unique(parts[body[:, 1], body[:, 0]]), [0])
     kept = np.isin(parts[ys, xs], keep)
     # Its width (px across, per px along the line): where it narrows to under half the wire's usual width for
     # 3 px running, from 4 radii before the instance's end on, the wire has ended — what runs on is the surface
     # (a dark stripe, a shadow) touching its end.
-    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
+    along = arc_length(line)
     a = np.floor(along[j] + ((pix - line[j]) * t[j]).sum(axis=1)).astype(int)
     width = np.bincount(a[kept].clip(0), minlength=int(along[-1]) + 2)
     start = max(int(along[n_body - 1] - 4.0 * r), 1)

@@ -527,7 +527,7 @@ def _confirmed_on_photo(px: np.ndarray, rgb: np.ndarray, radius_px: float, min_s
     h, w = rgb.shape[:2]
     if len(px) < 2 or not np.isfinite(px).all() or (px < 0).any() or (px >= [w, h]).any():
         return None
-    length = float(np.linalg.norm(np.diff(px, axis=0), axis=1).sum())
+    length = float(arc_length(px)[-1])
     inst = CableInstance(points=px, radius_px=max(float(radius_px), 1.0), length_px=length)
     dense = CableInstance(points=inst.sample(max(int(length / 2.0), 2)), radius_px=inst.radius_px, length_px=length)
     support, _ = contrast_support([dense], rgb, min_contrast)
