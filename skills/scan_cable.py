@@ -94,8 +94,9 @@ class ScanCable(Skill):
             anchor = self.cell.frame(p.anchor_frame)[:3, 3]
         except ConfigError:
             anchor = None
-        options: list[list[View]] = []  # per view that saw a cable: the candidates (one, but for rule agreed)
-        photos, cameras = [], []  # rule agreed: per view (every one), its photo and camera, for match_views
+        # Per view: its candidates (one, but for rule agreed; none where it saw no target), photo and camera.
+        options: list[list[View]] = []
+        photos, cameras = [], []
         colours: dict[int, tuple] = {}  # each candidate's colour on its photo, by id of its View
         t_perception = 0.0
         first_image = None
@@ -111,20 +112,12 @@ class ScanCable(Skill):
             t_perception += time.perf_counter() - t0
             if first_image is None:
                 first_image = (frame, res)
-            if p.rule == "agreed":
-                photos.append(frame.rgb)
-                cameras.append((frame.K, frame.T_base_cam))
-            if not res.ok or not res.instances:
-                if p.rule == "agreed":  # the other views may still find the wire on this photo (match_views)
-                    options.append([])
-                continue
+            found = res.instances if res.ok else []
             if p.rule == "agreed":  # the cable is chosen across the views, below
-                found = sorted(res.instances, key=lambda c: -c.length_px)[:4]
-            else:
-                idx = self._choose(res.instances, frame)
-                if idx is None:
-                    continue
-                found = [res.instances[idx]]
+                found = sorted(found, key=lambda c: -c.length_px)[:4]
+            elif found:
+                idx = self._choose(found, frame)
+                found = [] if idx is None else [found[idx]]
             cands = []
             for inst in found:
                 if p.centre_on_image:
@@ -133,8 +126,11 @@ class ScanCable(Skill):
                 cands.append(View(instance=inst, K=frame.K, T_base_cam=frame.T_base_cam, dist=frame.dist))
                 colours[id(cands[-1])] = instance_colour(inst, frame.rgb)
             options.append(cands)
+            photos.append(frame.rgb)
+            cameras.append((frame.K, frame.T_base_cam))
+        # Rule agreed: a view with no candidate may still show the wire the others agree on, on its photo.
         views = (match_views(options, photos=photos, cameras=cameras) if p.rule == "agreed"
-                 else [o[0] for o in options])
+                 else [o[0] for o in options if o])
         self._save_overlay(first_image, views[:1])
         # views_on_photo: of those, the ones whose segmentation missed the wire and whose photo showed it where the
         # others put it (rule agreed, `match_views`; they hold no candidate of this skill's)
