@@ -41,7 +41,6 @@ import copy
 import glob
 import os
 import sys
-import time
 from pathlib import Path
 
 import cv2
@@ -702,18 +701,12 @@ def bench_speed(segmenter, allocator, limit=30):
 
     items = load_dev(limit)
     rows = []
-    inst_gt_ms = []
-    for name, rgb, gt_mask, _ in items:
-        t0 = time.perf_counter()
-        extract_instances(gt_mask)
-        inst_gt_ms.append((time.perf_counter() - t0) * 1e3)
+    # Each row reads the stage's own clock (elapsed_ms), as perceive_dlo reports it: the first call in the
+    # process loads the compiled loops (perception._kernels) before that clock starts.
+    inst_gt_ms = [extract_instances(gt_mask).elapsed_ms["instances"] for _, _, gt_mask, _ in items]
     rows.append(("instances + splines (ground-truth mask)", "—", inst_gt_ms))
     plain = DloParams(subpixel=False)  # the same stage without the sub-pixel centring, as a baseline in this run
-    plain_ms = []
-    for name, rgb, gt_mask, _ in items:
-        t0 = time.perf_counter()
-        extract_instances(gt_mask, params=plain)
-        plain_ms.append((time.perf_counter() - t0) * 1e3)
+    plain_ms = [extract_instances(gt_mask, params=plain).elapsed_ms["instances"] for _, _, gt_mask, _ in items]
     rows.append(("  … without the sub-pixel centring", "—", plain_ms))
 
     def pipeline_rows(name, threads, **kwargs):  # each photo through perceive_dlo once: its three timings

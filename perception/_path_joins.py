@@ -191,7 +191,7 @@ def path_ends(lines: list[np.ndarray], dt_r: np.ndarray) -> tuple[np.ndarray, np
     L radii), ends ordered (path 0's start, its end, path 1's start, …)."""
     if not lines:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
-    rs = median_along(dt_r, lines, positive=True)
+    rs = median_along(dt_r, lines)
     r2 = np.repeat(rs, 2)
     dirs = end_directions([pl for pl in lines for _ in (0, 1)], [True, False] * len(lines), skip=r2,
                            window=np.maximum(8.0, 4 * r2))

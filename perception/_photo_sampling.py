@@ -10,26 +10,20 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from perception._kernels import positive_medians, side_distances, side_means
 from perception.segment import LAB_WEIGHTS
 from perception.types import CableInstance
 
 
-def median_along(value: np.ndarray, lines: list[np.ndarray], positive: bool = False) -> np.ndarray:
-    """Per polyline, the median of the image `value` at its points (rounded to pixels), all lines at once;
-    `positive`: of its positive values only, where it has any (a cable's radius off the mask, where it was
-    bridged or walked on along the photo, is no radius)."""
-    h, w = value.shape[:2]
+def median_along(value: np.ndarray, lines: list[np.ndarray]) -> np.ndarray:
+    """Per polyline, the median of the image `value` (H×W) at its points (rounded to pixels) over its positive
+    values, where it has any (a cable's radius off the mask, where it was bridged or walked on along the photo,
+    is no radius); all lines at once."""
     sizes = np.array([len(pl) for pl in lines])
-    line_of = np.repeat(np.arange(len(lines)), sizes)
-    xy = np.clip(np.round(np.concatenate(lines)).astype(int), 0, [w - 1, h - 1])
-    v = value[xy[:, 1], xy[:, 0]]
-    v = v[np.lexsort((v, line_of))]  # sorted within each line
-    first = np.cumsum(sizes) - sizes
-    if positive:
-        skip = np.bincount(line_of, weights=v <= 0, minlength=len(lines)).astype(int)
-        skip[skip == sizes] = 0
-        first, sizes = first + skip, sizes - skip
-    return (v[first + (sizes - 1) // 2] + v[first + sizes // 2]) / 2.0
+    if not len(lines):
+        return np.zeros(0, value.dtype)
+    return positive_medians(value, np.concatenate(lines).astype(np.float64, copy=False), np.cumsum(sizes) - sizes,
+                            sizes)
 
 
 def end_colours(rgb: np.ndarray, lines: list[np.ndarray], at_start: list[bool], length: np.ndarray) -> np.ndarray:
@@ -103,19 +97,10 @@ def side_contrast(rgb: np.ndarray, centre: np.ndarray, normal: np.ndarray, off: 
     when they are alike, ≈ 0 across a blurred step edge, whose middle is a mix of the two sides. `shift` (px
     along the normal, per point) moves where the point's own colour is read, not its sides. Only the sampled
     pixels are filtered and converted."""
-    h, w = rgb.shape[:2]
-    n = len(centre)
-    own = centre if shift is None else centre + normal * shift[:, None]
-    pts = np.concatenate([own, centre + normal * off[:, None], centre - normal * off[:, None]])
-    xy = np.clip(np.round(pts).astype(int), 1, [w - 2, h - 2])
-    flat = np.ascontiguousarray(rgb).reshape(-1, 3)
-    lin = xy[:, 1] * w + xy[:, 0]
-    acc = flat.take(lin - w - 1, axis=0).astype(np.uint16)  # the 3×3 sum, from flat indices (the fastest way)
-    for o in (-w, -w + 1, -1, 0, 1, w - 1, w, w + 1):
-        acc += flat.take(lin + o, axis=0)
-    px = (acc / np.float32(9.0)).astype(np.uint8)[None]  # one row: OpenCV splits a conversion by rows
-    lab = cv2.cvtColor(px, cv2.COLOR_RGB2LAB)[0].astype(np.float32) * LAB_WEIGHTS
-    c, left, right = lab[:n], lab[n:2 * n], lab[2 * n:]
-    lr = right - left
-    u = np.clip(((c - left) * lr).sum(axis=1) / np.maximum((lr * lr).sum(axis=1), 1e-6), 0.0, 1.0)
-    return np.linalg.norm(c - (left + u[:, None] * lr), axis=1), np.linalg.norm(lr, axis=1) <= min_contrast, c
+    if len(centre) == 0:
+        return np.zeros(0, np.float32), np.zeros(0, bool), np.zeros((0, 3), np.float32)
+    zero = np.zeros(len(centre)) if shift is None else np.asarray(shift, np.float64)
+    px = side_means(np.ascontiguousarray(rgb), np.asarray(centre, np.float64), np.asarray(normal, np.float64),
+                    np.asarray(off, np.float64), zero)
+    lab = cv2.cvtColor(px[None], cv2.COLOR_RGB2LAB)[0]  # one row: OpenCV splits a conversion by rows
+    return side_distances(lab, LAB_WEIGHTS, float(min_contrast))

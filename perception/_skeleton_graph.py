@@ -13,71 +13,15 @@ from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-from scipy import sparse
-from scipy.sparse.csgraph import breadth_first_order, connected_components
 from skimage.morphology import skeletonize
 
 from perception._photo_sampling import end_colours
+from perception._kernels import fill_small_holes, skeleton_segments
 from perception.curves import end_directions
 from perception.types import TimeBudgetExceeded
 
 if TYPE_CHECKING:
     from perception.dlo import DloParams
-
-_OFFSETS_HALF = ((0, 1), (1, 0), (1, 1), (1, -1))  # (dy, dx): each undirected 8-neighbour link once
-
-
-def _fill_small_holes(m: np.ndarray, max_area: int) -> np.ndarray:
-    inv = (~m).astype(np.uint8)
-    n, labels = cv2.connectedComponents(inv, connectivity=4)  # the areas by bincount: a third of WithStats' time
-    small = np.bincount(labels.ravel(), minlength=n) <= max_area
-    small[0] = False
-    # A hole touching the border is background, not a hole.
-    for edge in (labels[0], labels[-1], labels[:, 0], labels[:, -1]):
-        small[edge] = False
-    return m | small[labels] if small.any() else m
-
-
-def _skeleton(m: np.ndarray) -> np.ndarray:
-    return skeletonize(m)
-
-
-def _graph(skel: np.ndarray) -> tuple[np.ndarray, np.ndarray, sparse.csr_matrix, np.ndarray, np.ndarray]:
-    """Skeleton → (ys, xs, symmetric adjacency, edge ends r, c (each undirected link once)); diagonal links
-    are dropped where a 4-path exists."""
-    ys, xs = np.nonzero(skel)
-    n = len(ys)
-    h, w = skel.shape
-    idx = np.full((h + 2, w + 2), -1, np.int64)
-    idx[ys + 1, xs + 1] = np.arange(n)
-    rows, cols = [], []
-    for dy, dx in _OFFSETS_HALF:
-        nb = idx[ys + 1 + dy, xs + 1 + dx]
-        ok = nb >= 0
-        if dy and dx:
-            ok &= (idx[ys + 1 + dy, xs + 1] < 0) & (idx[ys + 1, xs + 1 + dx] < 0)
-        rows.append(np.nonzero(ok)[0])
-        cols.append(nb[ok])
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
-    return ys, xs, _symmetric(r, c, n), r, c
-
-
-def _symmetric(r: np.ndarray, c: np.ndarray, n: int) -> sparse.csr_matrix:
-    """n×n CSR adjacency with a link both ways for each (r[i], c[i])."""
-    return _csr(np.concatenate([r, c]), np.concatenate([c, r]), n)
-
-
-def _csr(rows: np.ndarray, cols: np.ndarray, n: int) -> sparse.csr_matrix:
-    """n×n CSR matrix with a 1 at each (rows[i], cols[i]) (none given twice), its indices sorted.
-
-    Built as CSR directly, with float64 weights (what scipy.sparse.csgraph works in): through COO, and with the
-    graph routines converting the weights, an image's four graphs cost 0.3 ms more (2 % of the stage)."""
-    order = np.argsort(rows * max(n, 1) + cols)
-    indptr = np.zeros(n + 1, np.int32)
-    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    return sparse.csr_matrix((np.ones(len(rows)), cols[order].astype(np.int32), indptr), shape=(n, n))
-
 
 class _UnionFind:
     def __init__(self, n: int):
@@ -91,22 +35,6 @@ class _UnionFind:
 
     def union(self, a: int, b: int) -> None:
         self.p[self.find(a)] = self.find(b)
-
-
-def _walk_cycle(adj: sparse.csr_matrix, nodes: np.ndarray) -> np.ndarray:
-    """Order the pixels of a cycle component by walking it (each pixel has two neighbours in the set)."""
-    inset = set(int(v) for v in nodes)
-    start = int(nodes[0])
-    order = [start]
-    prev, cur = -1, start
-    for _ in range(len(nodes)):
-        nxt = [int(v) for v in adj.indices[adj.indptr[cur]:adj.indptr[cur + 1]] if int(v) in inset and v != prev]
-        nxt = [v for v in nxt if v != start or len(order) == len(nodes)]
-        if not nxt or nxt[0] == start:
-            break
-        prev, cur = cur, nxt[0]
-        order.append(cur)
-    return np.array(order, np.int64)
 
 
 def _best_pairing(cost: np.ndarray, unpaired: float, max_cost: float, deadline: float) -> list[tuple[int, int]]:
@@ -163,98 +91,33 @@ def _segments(m: np.ndarray, m255: np.ndarray, dt: np.ndarray, half: bool, deadl
         work = cv2.resize(m255, (w // 2, h // 2), interpolation=cv2.INTER_AREA) > 100
     else:
         work = m
-    work = _fill_small_holes(work, max_area=12 if not half else 4)
-    skel = _skeleton(work)
+    work = fill_small_holes(work, 12 if not half else 4)
+    skel = skeletonize(work)
     if time.perf_counter() > deadline:
         raise TimeBudgetExceeded
-    ys, xs, adj, e_r, e_c = _graph(skel)
-    n = len(ys)
-    if n < 2:
+    ys, xs, order, bounds, pix_cluster, end_a, end_b, n_j = skeleton_segments(skel)
+    if len(ys) < 2:
         return "no cable in the image (the mask has no centreline)"
+    if len(bounds) < 2:
+        return "no cable in the image (the mask's centreline is all junctions)"
     # Pixel centres of the half-resolution grid map to (2x + 0.5, 2y + 0.5) in the full image.
     coords = np.stack([xs, ys], axis=1).astype(np.float64)
     if half:
         coords = coords * 2.0 + 0.5
-    deg = np.diff(adj.indptr)
-    junction = deg >= 3
     cxy = np.clip(np.round(coords).astype(int), 0, [w - 1, h - 1])
     rad_px = dt[cxy[:, 1], cxy[:, 0]]
-
-    # Segments: the graph without junction pixels; junction clusters: connected junction pixels (both
-    # subgraphs built from the edge list: slicing the sparse matrix costs more than the rest).
-    nj = ~junction
-    sub_ids = np.nonzero(nj)[0]
-    jid = np.nonzero(junction)[0]
-    local = np.empty(n, np.int64)
-    local[sub_ids] = np.arange(len(sub_ids))
-    local[jid] = np.arange(len(jid))
-    both = nj[e_r] & nj[e_c]
-    s_r, s_c = local[e_r[both]], local[e_c[both]]
-    sub = _symmetric(s_r, s_c, len(sub_ids))
-    n_seg, seg_lab = connected_components(sub, directed=False)
-    jj = junction[e_r] & junction[e_c]
-    jsub = _symmetric(local[e_r[jj]], local[e_c[jj]], len(jid))
-    n_j, j_lab = connected_components(jsub, directed=False) if len(jid) else (0, np.zeros(0, int))
-    pix_cluster = np.full(n, -1, np.int64)
-    pix_cluster[jid] = j_lab
-
-    # Order every open segment at once: hop distance from one of its ends, found by one BFS from a virtual
-    # root linked to that end of every segment (distance grows monotonically along a simple path).
-    n_sub = len(sub_ids)
-    sub_deg = np.diff(sub.indptr)
-    is_end = sub_deg <= 1
-    first_end = np.full(n_seg, -1, np.int64)
-    end_ids = np.nonzero(is_end)[0]
-    first_end[seg_lab[end_ids[::-1]]] = end_ids[::-1]
-    open_seg = first_end >= 0
-    starts = first_end[open_seg]
-    root = n_sub
-    ext = _csr(np.concatenate([s_r, s_c, np.full(len(starts), root)]), np.concatenate([s_c, s_r, starts]), n_sub + 1)
-    order, _ = breadth_first_order(ext, root, directed=True, return_predecessors=True)
-    hop = np.full(n_sub, np.iinfo(np.int64).max, np.int64)
-    hop[order[1:]] = np.arange(1, len(order))  # BFS order is level-monotone: its rank orders each path
-    by_seg = np.lexsort((hop, seg_lab))
-    bounds = np.searchsorted(seg_lab[by_seg], np.arange(n_seg + 1))
-    if n_seg == 0:
-        return "no cable in the image (the mask's centreline is all junctions)"
-    ordered = sub_ids[by_seg]
-    segments: list[np.ndarray] = np.split(ordered, bounds[1:-1])  # ordered full-graph pixel ids
-    for s_i in np.nonzero(~open_seg & (np.diff(bounds) > 1))[0]:  # closed loops: walk them
-        if time.perf_counter() > deadline:
-            raise TimeBudgetExceeded
-        segments[s_i] = sub_ids[_walk_cycle(sub, by_seg[bounds[s_i]:bounds[s_i + 1]])]
-
+    segments: list[np.ndarray] = np.split(order, bounds[1:-1])  # ordered pixel ids
     # Segment lengths (px), from the steps between successive pixels, all segments at once.
-    flat = np.concatenate(segments)
-    step = np.hypot(*np.diff(coords[flat], axis=0).T)
+    step = np.hypot(*np.diff(coords[order], axis=0).T)
     cum = np.concatenate([[0.0], np.cumsum(step)])
     seg_len = (cum[bounds[1:] - 1] - cum[bounds[:-1]]).tolist()
-    # Segment ends → the junction clusters they touch: min cluster id, or -1 for a free end (a single pixel
-    # between junctions attaches to up to two: the smallest and the largest id).
-    first = np.array([pix[0] for pix in segments])
-    last = np.array([pix[-1] for pix in segments])
-    big = np.iinfo(np.int64).max
-
-    def touching(pix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if adj.nnz == 0:  # isolated pixels: nothing to touch
-            return np.full(len(pix), -1), np.full(len(pix), -1)
-        k = np.arange(8)
-        deg_p = adj.indptr[pix + 1] - adj.indptr[pix]
-        nb = adj.indices[np.minimum(adj.indptr[pix][:, None] + k[None], len(adj.indices) - 1)]
-        cl = np.where(k[None] < deg_p[:, None], pix_cluster[nb], -1)
-        lo = np.where(cl >= 0, cl, big).min(axis=1)
-        return np.where(lo == big, -1, lo), cl.max(axis=1)
-
-    lo_a, hi_a = touching(first)
-    lo_b, _ = touching(last)
-    single = np.array([len(pix) == 1 for pix in segments])
-    end_b = np.where(single, np.where(hi_a != lo_a, hi_a, -1), lo_b)
     cluster_r = np.zeros(max(1, n_j))
+    jid = np.flatnonzero(pix_cluster >= 0)
     if n_j:
-        np.maximum.at(cluster_r, j_lab, rad_px[jid])
+        np.maximum.at(cluster_r, pix_cluster[jid], rad_px[jid])
     return _Segments(pix=segments, pts=[coords[pix] for pix in segments], length=seg_len,
-                     end_cluster=np.stack([lo_a, end_b], axis=1).tolist(), rad_px=rad_px, cluster_r=cluster_r,
-                     n_clusters=n_j)
+                     end_cluster=np.stack([end_a, end_b], axis=1).tolist(), rad_px=rad_px, cluster_r=cluster_r,
+                     n_clusters=int(n_j))
 
 
 @dataclass

@@ -14,6 +14,8 @@ import numpy as np
 from scipy.interpolate import make_lsq_spline
 from scipy.linalg import solveh_banded
 
+from perception._kernels import end_directions_flat
+
 
 def step_lengths(points: np.ndarray) -> np.ndarray:
     """The lengths of a polyline's steps (N×D → N−1): the values of the norms of np.diff(points, axis=0), at a
@@ -262,34 +264,10 @@ def end_directions(lines: list[np.ndarray], at_start: list[bool] | np.ndarray, s
     every crossing, every path end and every gap candidate).
     """
     E = len(lines)
-    skip = np.broadcast_to(np.asarray(skip, float), (E,))
-    window = np.broadcast_to(np.asarray(window, float), (E,))
+    if E == 0:
+        return np.zeros((0, 2))
     n = np.array([len(pl) for pl in lines])
-    k = np.minimum(np.ceil(skip + window).astype(int) + 2, n)  # points are ≥ 1 px apart: the rest is not needed
-    K = max(2, int(k.max()))
-    offsets = np.cumsum(n) - n
-    j = np.minimum(np.arange(K)[None, :], k[:, None] - 1)  # past an end's k points: its last one again
-    idx = offsets[:, None] + np.where(np.asarray(at_start, bool)[:, None], j, n[:, None] - 1 - j)
-    p = np.concatenate(lines)[idx]  # E×K×2, each read outward-in
-    dd = np.diff(p, axis=1)
-    seg = np.hypot(dd[..., 0], dd[..., 1])
-    s = np.cumsum(seg, axis=1)  # s[:, i]: arc length at p[:, i + 1]
-    total = s[:, -1]
-    a = np.minimum(skip, total * 0.3)
-    b = np.minimum(a + window, total)
-
-    def at(arc: np.ndarray) -> np.ndarray:  # the point at arc length `arc` along each end's points
-        i = np.minimum((s < arc[:, None]).sum(axis=1), K - 2)
-        rows = np.arange(E)
-        frac = (arc - (s[rows, i] - seg[rows, i])) / np.maximum(seg[rows, i], 1e-12)
-        return p[rows, i] + np.clip(frac, 0.0, 1.0)[:, None] * dd[rows, i]
-
-    d = at(a) - at(b)
-    nd = np.hypot(d[:, 0], d[:, 1])
-    flat = nd < 1e-9
-    if flat.any():  # a and b coincide: the chord of the points read
-        d[flat] = p[flat, 0] - p[flat, -1]
-        nd[flat] = np.hypot(d[flat, 0], d[flat, 1]) + 1e-12
-    d = d / nd[:, None]
-    d[total <= 1e-9] = (1.0, 0.0)
-    return d
+    return end_directions_flat(np.concatenate(lines).astype(np.float64, copy=False), np.cumsum(n) - n, n,
+                               np.broadcast_to(np.asarray(at_start, bool), (E,)).copy(),
+                               np.broadcast_to(np.asarray(skip, np.float64), (E,)).copy(),
+                               np.broadcast_to(np.asarray(window, np.float64), (E,)).copy())

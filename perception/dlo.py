@@ -33,7 +33,8 @@ The method is our own mix of the skeleton-graph family summarised in notes/dlo_m
    photo's last px (`locate_ends`: a mask that fades before a cut end).
 
 This module holds the parameters, the public functions and the order of the steps, and steps 0, 5's trim and 6;
-`perception._skeleton_graph` is steps 1–4 and the chaining of 5 (`skeleton_paths`), `perception._path_joins` the
+`perception._skeleton_graph` is steps 1–4 and the chaining of 5 (`skeleton_paths`; its pixel loops compiled in
+`perception._kernels`), `perception._path_joins` the
 rest of 5 (cuts at the frame, the gap bridges, the walk) and 6's end location, `perception._photo_sampling` what they read off the
 photo.
 
@@ -56,6 +57,7 @@ import numpy as np
 from perception._path_joins import bridge_gaps, cut_at_frame_turns, follow_the_photo, locate_ends
 from perception._photo_sampling import contrast_support, median_along
 from perception._skeleton_graph import skeleton_paths
+from perception._kernels import warm_up
 from perception.curves import (arc_length, end_directions, fit_spline, fit_splines, polyline_lengths,
                                resample_polylines)
 from perception.segment import build_lab_tables
@@ -352,6 +354,7 @@ def extract_instances(mask: np.ndarray, rgb: np.ndarray | None = None, params: D
     """
     p = params or DloParams()
     build_lab_tables()
+    warm_up()  # the compiled loops: their first use in a process is no image's time
     t0 = time.perf_counter()
     deadline = t0 + p.time_budget_ms / 1e3
     reason = check_mask(mask)
@@ -490,7 +493,7 @@ def _trim_and_regrow(polylines: list[np.ndarray], walked: list[float], m: np.nda
     # along the photo would have a radius of 0 (and the contrast check would then take its sides for the
     # cable itself).
     q, sizes = resample_polylines([pts for pts, _ in cands], 1.0)
-    radii = median_along(dt_r, np.split(q, np.cumsum(sizes)[:-1]), positive=True).tolist()
+    radii = median_along(dt_r, np.split(q, np.cumsum(sizes)[:-1])).tolist()
     paths_r: list[tuple[np.ndarray, float]] = []
     for (pts, s_arc), r in zip(cands, radii):
         if time.perf_counter() > deadline:

@@ -28,5 +28,7 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   fi
   echo "setup: installing harnesscell and its dependencies" >&2
   pipq -e '.[dev]'
+  # The instance stage's compiled loops, compiled once here (≈ 5 s) rather than in the first run's first photo.
+  .venv/bin/python -c "from perception._kernels import warm_up; warm_up()"
   echo "$want" > "$stamp"
 fi
