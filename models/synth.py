@@ -193,6 +193,21 @@ def _draw_cable(rng: np.random.Generator, img: np.ndarray, mask: np.ndarray, pts
         cv2.line(mask, e0, e1, 0, max(1, int(wi * 0.8)), cv2.LINE_8, shift)
 
 
+def motion_blur_kernel(length: int, angle_deg: float) -> np.ndarray:
+    """A motion blur of `length` px at `angle_deg` for cv2.filter2D: a line through the middle of an odd kernel
+    (filter2D's anchor), so that the blur smears the photo without moving it. A line of even length ends in
+    half pixels there. (The k×k kernel this replaces, of even k, shifted its photos by up to 0.5 px against
+    their ground truth.)"""
+    size = length | 1
+    c = size // 2
+    ker = np.zeros((size, size), np.float32)
+    ker[c, c - length // 2:c + length // 2 + 1] = 1.0
+    if length % 2 == 0:
+        ker[c, [c - length // 2, c + length // 2]] = 0.5
+    ker = cv2.warpAffine(ker, cv2.getRotationMatrix2D((float(c), float(c)), angle_deg, 1.0), (size, size))
+    return ker / max(float(ker.sum()), 1e-6)
+
+
 def _degrade(rng: np.random.Generator, img: np.ndarray) -> np.ndarray:
     """Lighting gradient, colour cast, blur, sensor noise and JPEG; returns uint8 RGB."""
     h, w = img.shape[:2]
@@ -209,12 +224,7 @@ def _degrade(rng: np.random.Generator, img: np.ndarray) -> np.ndarray:
     if rng.random() < 0.5:
         img = cv2.GaussianBlur(img, (0, 0), rng.uniform(0.3, 1.3))
     if rng.random() < 0.15:  # motion blur
-        k = int(rng.integers(3, 7))
-        ker = np.zeros((k, k), np.float32)
-        ker[k // 2, :] = 1.0 / k
-        rot = cv2.getRotationMatrix2D((k / 2 - 0.5, k / 2 - 0.5), float(rng.uniform(0, 180)), 1.0)
-        ker = cv2.warpAffine(ker, rot, (k, k))
-        img = cv2.filter2D(img, -1, ker / max(float(ker.sum()), 1e-6))
+        img = cv2.filter2D(img, -1, motion_blur_kernel(int(rng.integers(3, 7)), float(rng.uniform(0, 180))))
     img = img + rng.normal(0, rng.uniform(0, 10), img.shape)
     out = np.clip(img, 0, 255).astype(np.uint8)
     if rng.random() < 0.6:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from models.synth import sample_for_index
+from models.synth import motion_blur_kernel, sample_for_index
 from models.train import TrainConfig, augment_frame, evaluate_iou, train_segmenter
 from models.unet import CableUNet
 from models.weights import load_segmenter, save_segmenter
@@ -122,3 +122,21 @@ def test_the_inference_copy_gives_the_trained_models_logits():
         ref = model(x)
         out = fast(x.contiguous(memory_format=torch.channels_last))
     assert torch.allclose(ref, out, atol=1e-4)
+
+
+@pytest.mark.parametrize("length", [3, 4, 5, 6])
+@pytest.mark.parametrize("angle", [0.0, 33.0, 90.0, 151.0])
+def test_motion_blur_smears_a_photo_without_moving_it(length, angle):
+    import cv2
+
+    img = np.zeros((41, 41), np.float32)
+    img[20, 20] = 1.0
+    out = cv2.filter2D(img, -1, motion_blur_kernel(length, angle))
+    yy, xx = np.mgrid[0:41, 0:41]
+    assert out.sum() == pytest.approx(1.0, abs=1e-5)
+    assert (out * xx).sum() == pytest.approx(20.0, abs=1e-4) and (out * yy).sum() == pytest.approx(20.0, abs=1e-4)
+    # … and it smears along the angle: the spread along the line grows with the length, across it stays small
+    a = np.radians(angle)
+    along = (xx - 20) * np.cos(a) - (yy - 20) * np.sin(a)  # OpenCV's angle turns counter-clockwise on screen
+    across = (xx - 20) * np.sin(a) + (yy - 20) * np.cos(a)
+    assert np.sqrt((out * along**2).sum()) > 0.25 * length > np.sqrt((out * across**2).sum())
