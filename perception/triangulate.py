@@ -251,7 +251,7 @@ def _project_with_jacobian(X: np.ndarray, K: np.ndarray, T_base_cam: np.ndarray)
 
 
 def refine_reprojection(views: list[View], knots: np.ndarray, q: np.ndarray, n_samples: int = 80,
-                        iterations: int = 15, huber_px: float = 1.0, smooth: float = 0.3,
+                        iterations: int = 15, huber_px: float = 1.0, smooth: float = 2.0,
                         degree: int = 3) -> np.ndarray:
     """n-view refinement of a 3D B-spline's control points against every view's 2D curve (ours, after eq. 4).
 
@@ -263,8 +263,11 @@ def refine_reprojection(views: list[View], knots: np.ndarray, q: np.ndarray, n_s
     projected onto each view's two endpoints. Huber weights (`huber_px`): a view's outlier end or a stray stretch
     weighs in linearly, not quadratically. A weak prior settles what the views leave free: the samples' second
     differences (`smooth`, px per px of second difference at the views' mean focal length over depth), i.e.
-    smoothness and evenly spread samples. (A prior toward the arc-length/epipolar correspondences of the first
-    stage, tried at weights 0.05–1, did not help: 3-view errors grew.) Levenberg–Marquardt (a step that raises the
+    smoothness and evenly spread samples. Where the views' baselines run along a stretch of the cable they
+    leave its depth free, and a weak prior lets the spline wander there by millimetres for a tenth of a px of
+    change in a view; 2.0 (0.3 before) holds it (docs/perception.md, "3D shape"): stronger (10) bends tight
+    curves flat. (A prior toward the arc-length/epipolar correspondences of the first stage, tried at weights
+    0.05–1, did not help: 3-view errors grew.) Levenberg–Marquardt (a step that raises the
     cost is retried with more damping), `iterations` rounds at most.
     """
     from scipy.interpolate import BSpline

@@ -33,7 +33,7 @@ def _errors(cell):
 def test_scan_finds_the_wire_and_its_tip(cell):
     rec = scan(cell)
     rms, tip, ang = _errors(cell)
-    # measured on this cell: 0.36 mm RMS, tip 1.3 mm, tangent 0.9° (12 other worlds: bench --part scan)
+    # measured on this cell: 0.38 mm RMS, tip 0.85 mm, tangent 0.72° (12 other worlds: bench --part scan)
     assert rms < 0.001 and tip < 0.004 and ang < 2.0
     assert rec.measurements["views_found"] == 3
     assert 0.15 < rec.measurements["length_m"] < 0.45
@@ -45,20 +45,21 @@ def test_scan_finds_the_wire_and_its_tip(cell):
 
 
 def test_centring_each_view_on_the_photo_sharpens_the_tangent_where_grasp_takes_the_wire(cell):
-    """The same scan with the views' cables centred on the mask only: 0.28 mm RMS but 2.1° on this cell, against
-    0.36 mm and 0.9° centred on the photo. (Before the classical mask's borders were drawn at the photo's
-    resolution, the mask alone gave 1.2 mm and 3.9°: then the photo's centring was what brought the shape under
-    a millimetre.)"""
+    """The same scan with the views' cables centred on the mask only: 0.23 mm RMS, tip 1.13 mm and 1.17° on this
+    cell, against 0.38 mm, 0.85 mm and 0.72° centred on the photo. (With the refinement's weaker smoothness
+    prior before, 2.1° against 0.9°; before the classical mask's borders were drawn at the photo's resolution,
+    the mask alone gave 1.2 mm and 3.9°: then the photo's centring was what brought the shape under a
+    millimetre.)"""
     scan(cell)
-    rms, _, ang = _errors(cell)
+    rms, tip, ang = _errors(cell)
     other = open_cell()
     try:
         scan(other, centre_on_image=False)
-        rms_mask, _, ang_mask = _errors(other)
+        rms_mask, tip_mask, ang_mask = _errors(other)
     finally:
         other.close()
     assert rms < 0.001 and rms_mask < 0.001
-    assert ang_mask > 1.5 and ang < 0.5 * ang_mask
+    assert ang < 1.0 and ang < 0.7 * ang_mask and tip < tip_mask
 
 
 def test_a_colour_not_in_the_warehouse_is_cable_not_found(cell):
