@@ -1,6 +1,7 @@
 """Compiled loops of the instance stage: the skeleton graph's (`perception._skeleton_graph`: small holes
-filled, the skeleton cut at its junctions into ordered segments) and the photo sampling's
-(`perception._photo_sampling.side_contrast`: 3×3 means at points beside a curve, and their contrast).
+filled, the skeleton cut at its junctions into ordered segments), the photo sampling's
+(`perception._photo_sampling`: 3×3 means at points beside a curve and their contrast, `side_contrast`; the
+median of an image along paths, `median_along`) and the curves' (`perception.curves.end_directions`).
 
 Each is one pass that numpy would spell as a few dozen whole-array calls (labelling, sparse graphs, a
 breadth-first search; gathers, casts and reductions on a few hundred points): the stage is dominated by the
@@ -26,7 +27,7 @@ def fill_small_holes(m: np.ndarray, max_area: int) -> np.ndarray:
     than `max_area` px); what it visited is then marked so, and each pixel is flooded at most a few times."""
     h, w = m.shape
     out = m.copy()
-    state = np.zeros((h, w), np.uint8)  # 0 unseen, 1 not a hole, 2 in the current flood
+    state = np.zeros((h, w), np.uint8)  # 0 unseen, 1 not a hole, 2 in the current flood, 3 filled
     qy = np.empty(max_area + 1, np.int64)
     qx = np.empty(max_area + 1, np.int64)
     dys = (-1, 0, 0, 1)

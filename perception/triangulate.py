@@ -402,6 +402,29 @@ def sightline_share(views: list[View], knots: np.ndarray, q: np.ndarray, max_deg
     return float(along.any(axis=0).mean()), int(along.sum(axis=1).argmax())
 
 
+def length_ratio(views: list[View], knots: np.ndarray, q: np.ndarray, degree: int = 3, n: int = 200) -> float:
+    """How much longer a 3D spline is than the views' curves say it can be: its length over the longest of
+    the lengths the views' curves imply at its depth (each view's curve length in px × the spline's median depth
+    in that view / the view's focal length in px).
+
+    A projection is never longer than its curve over the depth, so a cable lying across the lines of sight
+    reads ≈ 1 (up to ≈ 1.12 on the shape bench's renders, lifted up to 2 cm at either end), and a spline that
+    wanders up and down the lines of sight where the views leave its depth free reads more: the bench's one
+    wild shape that passed every other check (31 mm RMS off, 3 views with ±3 cm baselines, one view's curve
+    a fifth off the cable) reads 1.48."""
+    from scipy.interpolate import BSpline
+
+    X = BSpline(knots, q, degree)(np.linspace(0.0, 1.0, n))
+    length = float(np.linalg.norm(np.diff(X, axis=0), axis=1).sum())
+    implied = []
+    for v in views:
+        T_cam_base = np.linalg.inv(np.asarray(v.T_base_cam, float))
+        z = float(np.median(X @ T_cam_base[:3, :3].T[:, 2] + T_cam_base[2, 3]))
+        K = np.asarray(v.K, float)
+        implied.append(v.instance.length_px * z / (0.5 * (K[0, 0] + K[1, 1])))
+    return length / max(max(implied), 1e-12)
+
+
 def _pair_residual(a: View, b: View, u: np.ndarray) -> tuple[float, np.ndarray]:
     """How well two views' cables fit one 3D curve at matching arc-length fractions: (the median distance of
     the triangulated samples from their two rays, m — inf where none triangulate —, b's fractions in the
@@ -542,7 +565,8 @@ def _confirmed_on_photo(px: np.ndarray, rgb: np.ndarray, radius_px: float, min_s
 def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, refine_iterations: int = 4,
                       max_residual_m: float = 0.005, refine: bool = True, max_fit_m: float = 0.002,
                       max_reprojection_px: float = 4.0, min_coverage: float = 0.8,
-                      sightline_deg: float = 10.0, max_sightline_share: float = 0.05) -> Shape3D:
+                      sightline_deg: float = 10.0, max_sightline_share: float = 0.05,
+                      max_length_ratio: float = 1.3) -> Shape3D:
     """3D B-spline of one cable seen in ≥ 2 views (eqs. 2–4), base frame, metres.
 
     n_samples: arc-length fractions u_j per view; n_ctrl: control points of the 3D spline; refine_iterations:
@@ -553,7 +577,8 @@ def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, 
     within max_fit_m (RMS) of its triangulated samples (gaps between accepted samples leave control points free);
     the final spline, projected into each view, must lie within max_reprojection_px (90th percentile) of that
     view's curve and cover at least min_coverage of it; no more than max_sightline_share of it may run within
-    sightline_deg of a view's line of sight (`sightline_share`).
+    sightline_deg of a view's line of sight (`sightline_share`); it may be at most max_length_ratio times as long
+    as the longest view's curve implies at its depth (`length_ratio`).
     """
     if len(views) < 2:
         return Shape3D(ok=False, reason=f"need ≥ 2 views of the cable, got {len(views)}")
@@ -654,5 +679,11 @@ def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, 
                        reason=f"{share:.0%} of the 3D spline runs within {sightline_deg:.0f}° of view {k}'s line of "
                               f"sight (limit {max_sightline_share:.0%}), where the views cannot tell its depth: "
                               "view the cable from farther apart or from its side")
+    ratio = length_ratio(views, knots, q)
+    if ratio > max_length_ratio:
+        return Shape3D(ok=False, control_points=q, knots=knots, samples=gp, u=u3, residual_m=tri.residual_m[good],
+                       reason=f"the 3D spline is {ratio:.2f}× as long as the views' curves imply at its depth (limit "
+                              f"{max_length_ratio:.2f}×): it runs up and down the lines of sight where the views "
+                              "cannot tell its depth; view the cable from farther apart or from its side")
     return Shape3D(ok=True, control_points=q, knots=knots, degree=3, samples=gp, u=u3,
                    residual_m=tri.residual_m[good])

@@ -14,6 +14,7 @@ from perception.triangulate import (
     fit_bspline_3d,
     intersect_ray_bundles,
     intersect_rays,
+    length_ratio,
     match_views,
     pixel_rays,
     project_points,
@@ -314,3 +315,29 @@ def test_a_stretch_along_the_line_of_sight_is_measured_and_refused():
     assert triangulate_cable(views).ok
     refused = triangulate_cable(views, sightline_deg=90.0, max_sightline_share=0.0)
     assert not refused.ok and "line of sight" in refused.reason and "farther apart" in refused.reason
+
+
+def test_a_spline_longer_than_the_views_curves_imply_is_measured_and_refused():
+    # The views of a cable lying across their lines of sight: the true shape's length is what their curves
+    # imply at its depth (≈ 1; its ends lifted 1.5 cm make it a little longer), and a spline through the same
+    # projections that zigzags up and down the cameras' lines of sight is far longer than that.
+    curve = _cable_3d()
+    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+    views = [_view(curve, T) for T in Ts]
+    shape = triangulate_cable(views)
+    assert shape.ok
+    ratio = length_ratio(views, shape.knots, shape.control_points)
+    assert 0.95 < ratio < 1.1
+    # Each control point pushed toward or away from camera 0 by ±3 cm in turn: its projections barely move
+    # sideways in view 0, but the spline runs up and down by centimetres.
+    c0 = Ts[0][:3, 3]
+    q = shape.control_points.copy()
+    ray = q - c0
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    zig = q + 0.03 * np.where(np.arange(len(q)) % 2 == 0, 1.0, -1.0)[:, None] * ray
+    zig[[0, -1]] = q[[0, -1]]
+    assert length_ratio(views, shape.knots, zig) > 1.5
+    # triangulate_cable applies it: with the limit under the true shape's ratio, the exact views are refused
+    # with that reason.
+    refused = triangulate_cable(views, max_length_ratio=0.9)
+    assert not refused.ok and "as long as the views' curves imply" in refused.reason and "its side" in refused.reason
