@@ -739,8 +739,9 @@ def _perceive(rgb: np.ndarray, segmenter: Any, method: str, params: DloParams | 
 
     seg = segment(rgb, method=method, segmenter=segmenter, as_crop=as_crop)
     # The segmenter's own time: loading the shipped network (≈ 2 s, once per process, for the first image that
-    # needs it) is not this image's.
+    # needs it) is not this image's; nor is loading the instance stage's compiled loops (≈ 0.3 s, once).
     seg_ms = seg.elapsed_ms
+    warm_up()
     t1 = time.perf_counter()
     if not seg.ok:
         res = DloResult.failure(seg.reason or "segmentation failed",

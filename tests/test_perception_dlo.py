@@ -996,6 +996,27 @@ def test_loading_the_shipped_network_is_not_counted_in_an_images_time(monkeypatc
     assert res.ok and res.elapsed_ms["total"] < 400
 
 
+def test_loading_the_compiled_loops_is_not_counted_in_an_images_time(monkeypatch):
+    # The first image of a process loads the instance stage's compiled loops (perception._kernels, ≈ 0.3 s);
+    # a load slowed to 0.5 s here does not show in its timings, through extract_instances or perceive_dlo.
+    import perception.dlo as dlo_module
+    from perception.dlo import perceive_dlo
+
+    real = dlo_module.warm_up
+    loaded = []
+
+    def slow_warm_up():  # once per process, as the real one
+        if not loaded:
+            time.sleep(0.5)
+            loaded.append(real())
+
+    monkeypatch.setattr(dlo_module, "warm_up", slow_warm_up)
+    res = perceive_dlo(table_scene(0), method="classical")
+    assert loaded and res.ok and res.elapsed_ms["instances"] < 300 and res.elapsed_ms["total"] < 400
+    loaded.clear()
+    assert extract_instances(_draw([_curve("arc")])).elapsed_ms["instances"] < 300 and loaded
+
+
 def test_glossy_cables_on_a_white_table_are_kept():
     # Two 12 px cables whose specular highlight, a white streak 3 px wide along their middle, is the colour of
     # the white table they lie on: the contrast check reads the colour beside the highlight, not only on it
