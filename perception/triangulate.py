@@ -566,7 +566,7 @@ def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, 
                       max_residual_m: float = 0.005, refine: bool = True, max_fit_m: float = 0.002,
                       max_reprojection_px: float = 4.0, min_coverage: float = 0.8,
                       sightline_deg: float = 10.0, max_sightline_share: float = 0.05,
-                      max_length_ratio: float = 1.3) -> Shape3D:
+                      max_length_ratio: float = 1.3, partial_share: float | None = 0.85) -> Shape3D:
     """3D B-spline of one cable seen in ≥ 2 views (eqs. 2–4), base frame, metres.
 
     n_samples: arc-length fractions u_j per view; n_ctrl: control points of the 3D spline; refine_iterations:
@@ -579,7 +579,55 @@ def triangulate_cable(views: list[View], n_samples: int = 60, n_ctrl: int = 14, 
     view's curve and cover at least min_coverage of it; no more than max_sightline_share of it may run within
     sightline_deg of a view's line of sight (`sightline_share`); it may be at most max_length_ratio times as long
     as the longest view's curve implies at its depth (`length_ratio`).
+
+    partial_share: eqs. 2–4 assume every view shows the whole cable. Where the views together fail and some
+    of them (of three or more) show less than this share of the longest view's curve in px — a segmenter that
+    lost a stretch there, so that view's curve is a piece — the cable is triangulated from the views that show
+    it whole (at least two), and each partial view must confirm the result: its curve lies on the shape's
+    projection (90th percentile within max_reprojection_px, at least min_coverage of it within 3 px). If they
+    do not, the failure of all the views stands. None: all views or none.
     """
+    checks = dict(n_samples=n_samples, n_ctrl=n_ctrl, refine_iterations=refine_iterations,
+                  max_residual_m=max_residual_m, refine=refine, max_fit_m=max_fit_m,
+                  max_reprojection_px=max_reprojection_px, min_coverage=min_coverage, sightline_deg=sightline_deg,
+                  max_sightline_share=max_sightline_share, max_length_ratio=max_length_ratio)
+    shape = _triangulate_views(views, **checks)
+    if shape.ok or partial_share is None or len(views) < 3 or any(
+            v.instance is None or len(v.instance.points) < 2 for v in views):
+        return shape
+    lengths = np.array([v.instance.length_px for v in views], float)
+    whole = lengths >= partial_share * lengths.max()
+    if whole.all() or whole.sum() < 2:
+        return shape
+    sub = _triangulate_views([v for v, w in zip(views, whole) if w], **checks)
+    if not sub.ok:
+        return shape
+    for k in np.flatnonzero(~whole):
+        p90, share = _lies_on(views[k], sub.knots, sub.control_points)
+        if p90 > max_reprojection_px or share < min_coverage:
+            return shape
+    return sub
+
+
+def _lies_on(view: View, knots: np.ndarray, q: np.ndarray, degree: int = 3, n: int = 200) -> tuple[float, float]:
+    """(90th-percentile distance px of the view's curve to the projected 3D spline, the share of the curve within
+    3 px of it): how well a view that saw only part of the cable lies on the shape (`reprojection_check` asks
+    the reverse too, which such a view cannot give)."""
+    from scipy.interpolate import BSpline
+
+    X = BSpline(knots, q, degree)(np.linspace(0.0, 1.0, n))
+    p, _, z = _project_with_jacobian(X, np.asarray(view.K, float), np.asarray(view.T_base_cam, float))
+    if (z <= 0).any():
+        return np.inf, 0.0
+    _, _, back, _ = _closest_on_polyline(p, _curve_px(view, np.linspace(0.0, 1.0, n)))
+    return float(np.percentile(back, 90)), float(np.mean(back <= 3.0))
+
+
+def _triangulate_views(views: list[View], n_samples: int, n_ctrl: int, refine_iterations: int,
+                       max_residual_m: float, refine: bool, max_fit_m: float, max_reprojection_px: float,
+                       min_coverage: float, sightline_deg: float, max_sightline_share: float,
+                       max_length_ratio: float) -> Shape3D:
+    """`triangulate_cable` of all the views, each taken to show the whole cable."""
     if len(views) < 2:
         return Shape3D(ok=False, reason=f"need ≥ 2 views of the cable, got {len(views)}")
     for i, v in enumerate(views):

@@ -341,3 +341,22 @@ def test_a_spline_longer_than_the_views_curves_imply_is_measured_and_refused():
     # with that reason.
     refused = triangulate_cable(views, max_length_ratio=0.9)
     assert not refused.ok and "as long as the views' curves imply" in refused.reason and "its side" in refused.reason
+
+
+def test_a_view_that_saw_only_part_of_the_cable_confirms_the_shape_the_whole_views_give():
+    # Three views; the segmenter lost the last 40 % of the cable in the third, whose curve is a piece. Taken as
+    # the whole cable (eqs. 2–4 match arc-length fractions) it makes the views disagree; triangulated from the two
+    # whole views, the piece lies on the shape's projection and confirms it.
+    curve = _cable_3d()
+    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+    views = [_view(curve, Ts[0]), _view(curve, Ts[1]), _view(curve[:180], Ts[2])]
+    assert not triangulate_cable(views, partial_share=None).ok
+    shape = triangulate_cable(views)
+    assert shape.ok
+    d = np.linalg.norm(shape.evaluate(300)[:, None] - curve[None], axis=2).min(axis=1)
+    assert np.sqrt((d**2).mean()) < 0.5e-3
+    # A piece that is not on the cable (a stretch of it moved 25 px aside in that view) confirms nothing.
+    off = _view(curve[:180], Ts[2])
+    off.instance.points = off.instance.points + [0.0, 25.0]
+    refused = triangulate_cable(views[:2] + [off])
+    assert not refused.ok
