@@ -92,6 +92,11 @@ def test_bspline_pseudoinverse_reproduces_a_spline_exactly():
     np.testing.assert_allclose(q2, q, atol=1e-10)
 
 
+def _three_cameras() -> list[np.ndarray]:
+    """Three gripper-camera poses a few cm apart at 0.28–0.30 m, yawed differently, looking down on `_cable_3d`."""
+    return [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+
+
 def _cable_3d(n: int = 300) -> np.ndarray:
     t = np.linspace(0, 1, n)
     return np.stack([0.30 + 0.12 * t, 0.05 * np.sin(2.5 * t) - 0.02, 0.01 + 0.015 * np.sin(np.pi * t)], axis=1)
@@ -110,7 +115,7 @@ def _view(curve: np.ndarray, T: np.ndarray, reverse: bool = False, noise_px: flo
 
 def test_cable_shape_from_three_views_with_foreshortening_and_reversed_views():
     curve = _cable_3d()
-    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+    Ts = _three_cameras()
     views = [_view(curve, Ts[0]), _view(curve, Ts[1], reverse=True), _view(curve, Ts[2])]
     shape = triangulate_cable(views)
     assert shape.ok, shape.reason
@@ -273,18 +278,24 @@ def test_a_spline_that_does_not_explain_every_view_is_refused_with_the_view_and_
     curve = _cable_3d()
     other = curve.copy()
     other[:, 1] += 0.008 * np.sin(np.pi * np.linspace(0, 1, len(curve)))
-    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+    Ts = _three_cameras()
     shape = triangulate_cable([_view(curve, Ts[0]), _view(curve, Ts[1]), _view(other, Ts[2])], max_residual_m=0.05)
     assert not shape.ok
     assert shape.reason.startswith("view ") and "reprojects" in shape.reason
 
 
-def test_reprojection_check_and_the_fit_check():
+def _exact_shape() -> tuple[np.ndarray, list[np.ndarray], list[View], object]:
+    """`_cable_3d` seen exactly by `_three_cameras`, and its triangulated shape: (curve, poses, views, shape)."""
     curve = _cable_3d()
-    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+    Ts = _three_cameras()
     views = [_view(curve, T) for T in Ts]
     shape = triangulate_cable(views)
     assert shape.ok
+    return curve, Ts, views, shape
+
+
+def test_reprojection_check_and_the_fit_check():
+    curve, Ts, views, shape = _exact_shape()
     for p90, cover in reprojection_check(views, shape.knots, shape.control_points):
         assert p90 < 0.1 and cover == 1.0
     for p90, cover in reprojection_check(views, shape.knots, shape.control_points + [0.005, 0.0, 0.0]):
@@ -298,7 +309,7 @@ def test_reprojection_check_and_the_fit_check():
 def test_a_stretch_along_the_line_of_sight_is_measured_and_refused():
     # The same views of two splines: the flat cable runs across every line of sight; the other turns up at its
     # end and runs its last 30 % toward the cameras, which see that stretch as a stub.
-    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+    Ts = _three_cameras()
     views = [_view(_cable_3d(), T) for T in Ts]
     knots = clamped_knots(12)
     flat = np.stack([np.linspace(0.30, 0.42, 12), np.full(12, 0.01), np.full(12, 0.01)], axis=1)
@@ -321,11 +332,7 @@ def test_a_spline_longer_than_the_views_curves_imply_is_measured_and_refused():
     # The views of a cable lying across their lines of sight: the true shape's length is what their curves
     # imply at its depth (≈ 1; its ends lifted 1.5 cm make it a little longer), and a spline through the same
     # projections that zigzags up and down the cameras' lines of sight is far longer than that.
-    curve = _cable_3d()
-    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
-    views = [_view(curve, T) for T in Ts]
-    shape = triangulate_cable(views)
-    assert shape.ok
+    _, Ts, views, shape = _exact_shape()
     ratio = length_ratio(views, shape.knots, shape.control_points)
     assert 0.95 < ratio < 1.1
     # Each control point pushed toward or away from camera 0 by ±3 cm in turn: its projections barely move
@@ -348,7 +355,7 @@ def test_a_view_that_saw_only_part_of_the_cable_confirms_the_shape_the_whole_vie
     # the whole cable (eqs. 2–4 match arc-length fractions) it makes the views disagree; triangulated from the two
     # whole views, the piece lies on the shape's projection and confirms it.
     curve = _cable_3d()
-    Ts = [_look_down(0.36, 0.0, 0.30), _look_down(0.40, 0.0, 0.30, yaw=0.3), _look_down(0.36, 0.04, 0.28, yaw=-0.2)]
+    Ts = _three_cameras()
     views = [_view(curve, Ts[0]), _view(curve, Ts[1]), _view(curve[:180], Ts[2])]
     assert not triangulate_cable(views, partial_share=None).ok
     shape = triangulate_cable(views)
