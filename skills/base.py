@@ -70,7 +70,8 @@ class AttemptSink(Protocol):
 class _NullSink:
     """Used when a tree is ticked without a runner: artifacts go to a temporary folder, made when the first one
     is asked for (every skill starts with one of these until a runner sets its own: made up front, each skill
-    built left an empty folder behind)."""
+    built left an empty folder behind) and removed when the process exits — a run's artifacts are kept by its
+    runner; these are a test's or a bench's, and a test run left ≈ 100 folders of overlays in /tmp."""
 
     def __init__(self) -> None:
         self._dir: Path | None = None
@@ -79,9 +80,12 @@ class _NullSink:
     @property
     def dir(self) -> Path:
         if self._dir is None:
+            import atexit
+            import shutil
             import tempfile
 
             self._dir = Path(tempfile.mkdtemp(prefix="harnesscell-"))
+            atexit.register(shutil.rmtree, self._dir, True)
         return self._dir
 
     def artifact_path(self, record: AttemptRecord, filename: str) -> Path:

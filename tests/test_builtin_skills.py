@@ -142,3 +142,15 @@ def test_a_skill_without_a_runner_makes_its_artifact_folder_only_when_it_writes_
     [folder] = (tmp_path / "tmp").iterdir()
     assert folder.name.startswith("harnesscell-") and {p for _, p in rec.artifacts} == {
         str(p) for p in folder.iterdir()}
+
+
+def test_a_skill_without_a_runner_leaves_no_artifact_folder_when_the_process_exits(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import tempfile; tempfile.tempdir = %r\n"
+            "from skills.base import _NullSink\n"
+            "sink = _NullSink(); (sink.dir / 'x.png').write_bytes(b'1'); print(sink.dir)") % str(tmp_path)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out.startswith(str(tmp_path)) and "harnesscell-" in out
+    assert list(tmp_path.iterdir()) == []  # made and written while the process ran, gone after
