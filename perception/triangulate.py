@@ -261,7 +261,7 @@ def refine_reprojection(views: list[View], knots: np.ndarray, q: np.ndarray, n_s
     its ray angle to the others allows, and a view whose baseline runs along the cable adds no false depth); where
     the projection falls beyond an end of the curve, the full distance to that end; the spline's two ends
     projected onto each view's two endpoints. Huber weights (`huber_px`): a view's outlier end or a stray stretch
-    weighs in linearly, not quadratically. A weak prior settles what the views leave free: the samples' second
+    weighs in linearly, not quadratically. A prior settles what the views leave free: the samples' second
     differences (`smooth`, px per px of second difference at the views' mean focal length over depth), i.e.
     smoothness and evenly spread samples. Where the views' baselines run along a stretch of the cable they
     leave its depth free, and a weak prior lets the spline wander there by millimetres for a tenth of a px of
