@@ -308,6 +308,7 @@ def end_directions_flat(points: np.ndarray, first: np.ndarray, n: np.ndarray, at
     py = np.empty(big)
     seg = np.empty(big - 1)
     s = np.empty(big - 1)
+    ends = np.empty((2, 2))
     for e in range(n_ends):
         # The end's first k points read outward-in, then its k-th again up to `big` (as numpy pads them).
         for j in range(big):
@@ -322,7 +323,6 @@ def end_directions_flat(points: np.ndarray, first: np.ndarray, n: np.ndarray, at
         total = s[big - 2]
         a = min(skip[e], total * 0.3)
         b = min(a + window[e], total)
-        ends = np.empty((2, 2))
         for m in range(2):
             arc = a if m == 0 else b
             i = 0

@@ -33,10 +33,9 @@ The method is our own mix of the skeleton-graph family summarised in notes/dlo_m
    photo's last px (`locate_ends`: a mask that fades before a cut end).
 
 This module holds the parameters, the public functions and the order of the steps, and steps 0, 5's trim and 6;
-`perception._skeleton_graph` is steps 1–4 and the chaining of 5 (`skeleton_paths`; its pixel loops compiled in
-`perception._kernels`), `perception._path_joins` the
-rest of 5 (cuts at the frame, the gap bridges, the walk) and 6's end location, `perception._photo_sampling` what they read off the
-photo.
+`perception._skeleton_graph` is steps 1–4 and the chaining of 5 (`skeleton_paths`), `perception._path_joins` the
+rest of 5 (cuts at the frame, the gap bridges, the walk) and 6's end location, `perception._photo_sampling` what
+they read off the photo; their inner pixel and point loops are compiled in `perception._kernels`.
 
 Per-path work is batched where it is many small array operations (end directions, centring, contrast, crossing
 costs): at 10 cables an image, the overhead of a numpy call per cable is what costs.

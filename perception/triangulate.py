@@ -364,17 +364,23 @@ def reprojection_check(views: list[View], knots: np.ndarray, q: np.ndarray, degr
 
     X = BSpline(knots, q, degree)(np.linspace(0.0, 1.0, n))
     out = []
-    dense_u = np.linspace(0.0, 1.0, 200)
     for v in views:
-        c = _curve_px(v, dense_u)
-        p, _, z = _project_with_jacobian(X, np.asarray(v.K, float), np.asarray(v.T_base_cam, float))
-        if (z <= 0).any():
-            out.append((np.inf, 0.0))
-            continue
-        _, _, dist, _ = _closest_on_polyline(c, p)
-        _, _, back, _ = _closest_on_polyline(p, c)
-        out.append((float(np.percentile(dist, 90)), float(np.mean(back <= 3.0))))
+        d = _distances_to_view(v, X)
+        out.append((np.inf, 0.0) if d is None else (float(np.percentile(d[0], 90)), float(np.mean(d[1] <= 3.0))))
     return out
+
+
+def _distances_to_view(view: View, X: np.ndarray, n_curve: int = 200) -> tuple[np.ndarray, np.ndarray] | None:
+    """Between a 3D curve X (M×3) projected into a view and the view's curve (`n_curve` points): each projected
+    point's distance px to the view's curve, and each of the view's curve points' to the projection; None where
+    X reaches behind the camera."""
+    p, _, z = _project_with_jacobian(X, np.asarray(view.K, float), np.asarray(view.T_base_cam, float))
+    if (z <= 0).any():
+        return None
+    c = _curve_px(view, np.linspace(0.0, 1.0, n_curve))
+    _, _, dist, _ = _closest_on_polyline(c, p)
+    _, _, back, _ = _closest_on_polyline(p, c)
+    return dist, back
 
 
 def sightline_share(views: list[View], knots: np.ndarray, q: np.ndarray, max_deg: float = 10.0,
@@ -615,12 +621,8 @@ def _lies_on(view: View, knots: np.ndarray, q: np.ndarray, degree: int = 3, n: i
     the reverse too, which such a view cannot give)."""
     from scipy.interpolate import BSpline
 
-    X = BSpline(knots, q, degree)(np.linspace(0.0, 1.0, n))
-    p, _, z = _project_with_jacobian(X, np.asarray(view.K, float), np.asarray(view.T_base_cam, float))
-    if (z <= 0).any():
-        return np.inf, 0.0
-    _, _, back, _ = _closest_on_polyline(p, _curve_px(view, np.linspace(0.0, 1.0, n)))
-    return float(np.percentile(back, 90)), float(np.mean(back <= 3.0))
+    d = _distances_to_view(view, BSpline(knots, q, degree)(np.linspace(0.0, 1.0, n)), n)
+    return (np.inf, 0.0) if d is None else (float(np.percentile(d[1], 90)), float(np.mean(d[1] <= 3.0)))
 
 
 def _triangulate_views(views: list[View], n_samples: int, n_ctrl: int, refine_iterations: int,
