@@ -581,12 +581,12 @@ def _print_run_summary(store, summary: dict) -> None:
 
     from cell.store.queries import leading_causes, wilson_interval
 
-    table = Table(title=f"{summary['recipe']} (batch {summary['batch']})")
+    table = Table(title=escape(f"{summary['recipe']} (batch {summary['batch']})"))
     for col in ("trial", "run", "outcome", "failure cause", "cell time s"):
         table.add_column(col, justify="right" if col in ("trial", "run", "cell time s") else "left")
     for i, row in enumerate(summary["runs"], start=1):
         style = {"success": "green", "failure": "red"}.get(row["outcome"], "yellow")
-        table.add_row(str(i), str(row["id"]), f"[{style}]{row['outcome']}[/]", row["failure_cause"] or "",
+        table.add_row(str(i), str(row["id"]), f"[{style}]{row['outcome']}[/]", escape(row["failure_cause"] or ""),
                       f"{row['duration_s']:.2f}")
     out = Console(soft_wrap=True)
     out.print(table)
@@ -597,7 +597,7 @@ def _print_run_summary(store, summary: dict) -> None:
     out.print(f"successes: {k}/{n} = {rate}  (95% Wilson interval {_pct(lo)}–{_pct(hi)}){ran}")
     causes = leading_causes(store, [row["id"] for row in summary["runs"]])
     if causes:
-        out.print("leading failure causes: " + ", ".join(f"{c} ×{m}" for c, m in causes))
+        out.print(escape("leading failure causes: " + ", ".join(f"{c} ×{m}" for c, m in causes)))
 
 
 @cli.command("runs")
@@ -626,8 +626,8 @@ def runs_cmd(recipe: str | None, limit: int, db: str | None, as_json: bool) -> N
     for col in ("id", "recipe", "batch", "trial", "outcome", "failure cause", "cell time s", "started (UTC)"):
         table.add_column(col)
     for r in rows:
-        table.add_row(str(r["id"]), r["recipe"], r["batch"][:8], str(r["trial"]), r["outcome"],
-                      r["failure_cause"] or "", "" if r["duration_s"] is None else f"{r['duration_s']:.2f}",
+        table.add_row(str(r["id"]), escape(r["recipe"]), r["batch"][:8], str(r["trial"]), r["outcome"],
+                      escape(r["failure_cause"] or ""), "" if r["duration_s"] is None else f"{r['duration_s']:.2f}",
                       r["started"][5:19].replace("T", " "))
     Console(soft_wrap=True).print(table)
 
@@ -652,32 +652,34 @@ def show_cmd(run_id: int, db: str | None, as_json: bool) -> None:
         return
     run = d["run"]
     out = Console(soft_wrap=True)
-    cause = f" ({run['failure_cause']})" if run["failure_cause"] else ""
-    out.print(f"[bold]run {run['id']}[/]  {run['recipe']}  trial {run['trial']} of batch {run['batch']}: "
+    cause = escape(f" ({run['failure_cause']})") if run["failure_cause"] else ""
+    out.print(f"[bold]run {run['id']}[/]  {escape(run['recipe'])}  trial {run['trial']} of batch {run['batch']}: "
               f"[bold]{run['outcome']}[/]{cause}")
     if run["message"]:
-        out.print(f"  {run['message'].splitlines()[0]}")
+        out.print(escape(f"  {run['message'].splitlines()[0]}"))
     dur = "-" if run["duration_s"] is None else f"{run['duration_s']:.2f} s cell time"
     out.print(f"  started {run['started']}  ended {run['ended'] or '-'}  {dur}  ticks {run['ticks'] or 0}")
-    out.print(f"  recipe {run['recipe_path'] or '-'}  sha256 {(run['recipe_hash'] or '-')[:16]}  params {json.dumps(run['params'])}")
-    out.print(f"  cell {run['cell']} ({run['cell_path'] or '-'}, sha256 {(run['cell_hash'] or '-')[:16]})  "
-              f"seed {run['seed']}  trial seed {run['trial_seed']}")
-    out.print(f"  code {run['code_version']}  host {run['host']}  pid {run['pid']}")
+    out.print(escape(f"  recipe {run['recipe_path'] or '-'}  sha256 {(run['recipe_hash'] or '-')[:16]}  "
+                     f"params {json.dumps(run['params'])}"))
+    out.print(escape(f"  cell {run['cell']} ({run['cell_path'] or '-'}, sha256 {(run['cell_hash'] or '-')[:16]})  "
+                     f"seed {run['seed']}  trial seed {run['trial_seed']}"))
+    out.print(escape(f"  code {run['code_version']}  host {run['host']}  pid {run['pid']}"))
     if run["world"]:
-        out.print(f"  world {json.dumps(run['world'])}")
+        out.print(escape(f"  world {json.dumps(run['world'])}"))
     table = Table(title=f"attempts ({len(d['attempts'])})")
     for col in ("#", "skill", "node", "outcome", "cause", "s", "measurements", "artifacts"):
         table.add_column(col)
     for a in d["attempts"]:
         meas = ", ".join(f"{k}={_short(v)}" for k, v in a["measurements"].items())
-        table.add_row(str(a["seq"]), a["skill"], a["node_path"], a["outcome"], a["cause"] or "",
-                      "" if a["duration_s"] is None else f"{a['duration_s']:.2f}", meas,
-                      "\n".join(x["path"] for x in a["artifacts"]))
+        table.add_row(str(a["seq"]), escape(a["skill"]), escape(a["node_path"]), a["outcome"],
+                      escape(a["cause"] or ""),
+                      "" if a["duration_s"] is None else f"{a['duration_s']:.2f}", escape(meas),
+                      escape("\n".join(x["path"] for x in a["artifacts"])))
     out.print(table)
     out.print(f"events: {d['events']}   artifacts: {len(d['artifacts'])}   labels: {len(d['labels'])}")
     for lab in d["labels"]:
-        out.print(f"  label {lab['id']}: {lab['outcome'] or ''} {lab['cause'] or ''} {lab['note'] or ''}"
-                  f" ({lab['author'] or '?'}, {lab['created']})")
+        out.print(escape(f"  label {lab['id']}: {lab['outcome'] or ''} {lab['cause'] or ''} {lab['note'] or ''}"
+                         f" ({lab['author'] or '?'}, {lab['created']})"))
 
 
 def _short(v) -> str:
@@ -732,7 +734,7 @@ def stats_cmd(recipe: str | None, by: str, since: str | None, db: str | None, as
     table.add_column("rate")
     table.add_column("95% interval")
     for row in rows:
-        table.add_row(*[str(row[c]) for c in cols], _pct(row["rate"]), f"{_pct(row['lo'])}–{_pct(row['hi'])}")
+        table.add_row(*[escape(str(row[c])) for c in cols], _pct(row["rate"]), f"{_pct(row['lo'])}–{_pct(row['hi'])}")
     Console(soft_wrap=True).print(table)
 
 

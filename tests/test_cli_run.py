@@ -116,6 +116,22 @@ def test_runs_show_stats_agree(fake, tmp_path):
     assert "gripper" in table and "66.7%" in table
 
 
+def test_tables_print_free_text_as_written(fake, tmp_path):
+    """Causes, notes and names are the user's text, not rich markup: brackets print as typed (a '[/x]' in a
+    label used to end `cell show` with a MarkupError, and a '[limit]' vanished from the tables)."""
+    from cell.store import Store
+
+    db = tmp_path / "marked.db"
+    invoke("run", fake, "--db", db, "--json", "--param", "expect=true", "--trials", 1)
+    cause, note = "torque [limit] hit [/x]", "see [bold]log[/bold]"
+    Store(db).add_label(run=1, cause=cause, note=note)
+    table = invoke("runs", "--db", db).stdout  # a narrow table: the cause wraps within its cell
+    assert "[limit]" in table and "[/x]" in table
+    shown = invoke("show", 1, "--db", db).stdout
+    assert f"{cause} {note}" in shown  # the label's line
+    assert "[limit]" in invoke("stats", "--db", db, "--by", "cause").stdout
+
+
 @pytest.mark.parametrize("args, message", [
     (["show", "42"], "error: no run 42 in"),
     (["stats", "--by", "colour"], "error: --by 'colour': use one of recipe, skill, cause, day, param:NAME"),
