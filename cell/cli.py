@@ -626,7 +626,7 @@ def runs_cmd(recipe: str | None, limit: int, db: str | None, as_json: bool) -> N
     for col in ("id", "recipe", "batch", "trial", "outcome", "failure cause", "cell time s", "started (UTC)"):
         table.add_column(col)
     for r in rows:
-        table.add_row(str(r["id"]), escape(r["recipe"]), r["batch"][:8], str(r["trial"]), r["outcome"],
+        table.add_row(str(r["id"]), escape(r["recipe"]), r["batch"][:8], str(r["trial"] + 1), r["outcome"],
                       escape(r["failure_cause"] or ""), "" if r["duration_s"] is None else f"{r['duration_s']:.2f}",
                       r["started"][5:19].replace("T", " "))
     Console(soft_wrap=True).print(table)
@@ -653,7 +653,7 @@ def show_cmd(run_id: int, db: str | None, as_json: bool) -> None:
     run = d["run"]
     out = Console(soft_wrap=True)
     cause = escape(f" ({run['failure_cause']})") if run["failure_cause"] else ""
-    out.print(f"[bold]run {run['id']}[/]  {escape(run['recipe'])}  trial {run['trial']} of batch {run['batch']}: "
+    out.print(f"[bold]run {run['id']}[/]  {escape(run['recipe'])}  trial {run['trial'] + 1} of batch {run['batch']}: "
               f"[bold]{run['outcome']}[/]{cause}")
     if run["message"]:
         out.print(escape(f"  {run['message'].splitlines()[0]}"))

@@ -98,6 +98,8 @@ def test_runs_show_stats_agree(fake, tmp_path):
     assert Path(detail["artifacts"][0]["path"]).is_file() and detail["events"] > 0
     text = invoke("show", 3, "--db", db).stdout
     assert "failure (no_object)" in text and "attempts (3)" in text and "events:" in text
+    # Trials count from 1 on the terminal, as `cell run` prints them: run 2 is the batch's second trial.
+    assert runs[1]["trial"] == 1 and "trial 2 of batch" in invoke("show", 2, "--db", db).stdout
 
     [by_recipe] = json.loads(invoke("stats", "--db", db, "--json").stdout)
     assert by_recipe == {"recipe": "fake-smoke", "runs": 3, "successes": 2, "rate": 0.6667, "lo": 0.2077,
