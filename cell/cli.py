@@ -537,6 +537,7 @@ def run_cmd(recipe: str, trials: int | None, seed: int, cell_ref: str | None, db
     import json
 
     from rich.console import Console
+    from rich.markup import escape
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from cell.recipes import load_recipe, parse_param_overrides
@@ -548,13 +549,14 @@ def run_cmd(recipe: str, trials: int | None, seed: int, cell_ref: str | None, db
     n_trials = trials or r.trials
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=err, transient=False) as bar:
-        task = bar.add_task(f"{r.name}", total=n_trials)
+        task = bar.add_task(escape(r.name), total=n_trials)
 
         def on_event(event) -> None:
             if isinstance(event, TrialStarted):
-                bar.update(task, description=f"{r.name}: trial {event.trial + 1}/{event.trials} (run {event.run_id})")
+                bar.update(task, description=escape(f"{r.name}: trial {event.trial + 1}/{event.trials} "
+                                                    f"(run {event.run_id})"))
             elif isinstance(event, TrialEnded):
-                cause = f" ({event.failure_cause})" if event.failure_cause else ""
+                cause = escape(f" ({event.failure_cause})") if event.failure_cause else ""
                 bar.console.print(f"trial {event.trial + 1}/{n_trials}  run {event.run_id}: "
                                   f"{event.outcome}{cause}  {event.duration_s:.2f} s cell time")
                 bar.advance(task)

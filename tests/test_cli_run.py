@@ -132,6 +132,11 @@ def test_tables_print_free_text_as_written(fake, tmp_path):
     shown = invoke("show", 1, "--db", db).stdout
     assert f"{cause} {note}" in shown  # the label's line
     assert "[limit]" in invoke("stats", "--db", db, "--by", "cause").stdout
+    # A recipe's name is the user's text too: on the progress line, the summary's title and the runs table.
+    recipe = tmp_path / "bracketed.yaml"
+    recipe.write_text(fake.read_text().replace("name: fake-smoke", "name: smoke [/beta]", 1))
+    res = invoke("run", recipe, "--db", db, "--trials", 1)
+    assert res.exit_code == 0 and "smoke [/beta] (batch" in res.stdout
 
 
 @pytest.mark.parametrize("args, message", [
