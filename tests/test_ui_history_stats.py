@@ -12,7 +12,7 @@ from cell.store.queries import run_detail
 from cell.ui.app import create_app
 from cell.ui.screens import AnnotateScreen
 from cell.ui.widgets import DayBars
-from ui_support import SimFactory, select_recipe, wait_for, write_recipes
+from ui_support import RECIPES, SimFactory, select_recipe, wait_for, write_recipes
 
 
 def cells(table: DataTable, col: int) -> list[str]:
@@ -112,19 +112,52 @@ async def test_labels_are_stored_beside_the_outcome_and_stats_count_either(tmp_p
         stats.query_one("#s-recipe", Select).value = "quick"  # offered: the recipe has runs
         await pilot.pause()
         by_recipe = stats.query_one("#by-recipe", DataTable)
-        assert by_recipe.get_row_at(0)[:4] == ["quick", "1/2", "50%", "9%–91%"]
+        assert [str(c) for c in by_recipe.get_row_at(0)[:4]] == ["quick", "1/2", "50%", "9%–91%"]
         causes = stats.query_one("#by-cause", DataTable)
         assert cells(causes, 2) == ["wire_not_secured"]
         assert "operator-labelled" in stats.query_one("#stats-mode", Static).render().plain
         bars = stats.query_one(DayBars)
         assert [(k, n) for _, k, n in bars.days] == [(1, 2)]
         await pilot.press("l")  # count the outcomes as recorded
-        assert by_recipe.get_row_at(0)[:3] == ["quick", "2/2", "100%"]
+        assert [str(c) for c in by_recipe.get_row_at(0)[:3]] == ["quick", "2/2", "100%"]
         assert causes.row_count == 0 and [(k, n) for _, k, n in bars.days] == [(2, 2)]
         assert "as recorded" in stats.query_one("#stats-mode", Static).render().plain
         by_skill = stats.query_one("#by-skill", DataTable)
-        assert {r[1]: r[2] for r in map(by_skill.get_row_at, range(by_skill.row_count))} == \
+        assert {str(r[1]): r[2] for r in map(by_skill.get_row_at, range(by_skill.row_count))} == \
             {"capture": "2/2", "wait": "2/2"}  # recorded
         await pilot.press("l")
-        assert {r[1]: r[2] for r in map(by_skill.get_row_at, range(by_skill.row_count))} == \
+        assert {str(r[1]): r[2] for r in map(by_skill.get_row_at, range(by_skill.row_count))} == \
             {"capture": "2/2", "wait": "1/2"}  # the attempt label counts
+
+
+@pytest.mark.asyncio
+async def test_names_and_causes_show_as_written(tmp_path):
+    """A recipe's name and a cause are the user's text, not markup: brackets show as typed in every table and
+    filter ('[/x]' used to stop the app with a MarkupError when a table drew it)."""
+    from cell.store import Store
+
+    recipes = write_recipes(tmp_path / "recipes")
+    name = "quick [/beta]"
+    (recipes / "odd.yaml").write_text(RECIPES["quick.yaml"].replace("name: quick\n", f"name: {name}\n", 1))
+    app = create_app(db=tmp_path / "cell.db", recipes_dir=recipes, cell_factory=SimFactory(), realtime=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        assert str(app.screen.query_one("#recipe-table", DataTable).get_row_at(select_recipe(app, name))[0]) == name
+        assert app.start(recipes / "odd.yaml", trials=1, seed=3)
+        await wait_for(pilot, lambda: app.live.finished, what="one trial")
+        run_id = app.live.ended[0]["run_id"]
+        await wait_for(pilot, lambda: f"{name}: 1/1 trials succeeded" in [n.message for n in app._notifications],
+                       what="the batch's notification")
+        Store(tmp_path / "cell.db").add_label(run=run_id, outcome="failure", cause="torque [limit] [/x]")
+
+        await pilot.press("3")
+        runs = app.screen.query_one("#runs-table", DataTable)
+        await pilot.pause()
+        assert cells(runs, 1) == [name] and cells(runs, 4) == ["torque [limit] [/x]"]
+        app.screen.query_one("#f-recipe", Select).value = name  # offered as a choice
+        await pilot.pause()
+        assert runs.row_count == 1
+
+        await pilot.press("4")
+        await pilot.pause()
+        assert cells(app.screen.query_one("#by-recipe", DataTable), 0) == [name]
+        assert cells(app.screen.query_one("#by-cause", DataTable), 2) == ["torque [limit] [/x]"]

@@ -117,7 +117,7 @@ async def test_start_watch_pause_stop_then_find_it_in_history_and_stats(app, fac
         history = app.screen
         runs = history.query_one("#runs-table", DataTable)
         assert runs.row_count == 2
-        outcomes = {runs.get_row_at(i)[1]: str(runs.get_row_at(i)[3]) for i in range(2)}
+        outcomes = {str(runs.get_row_at(i)[1]): str(runs.get_row_at(i)[3]) for i in range(2)}
         assert outcomes == {"tiny": "stopped", "quick": "success"}
         runs.move_cursor(row=1)  # newest first: the stopped tiny run is second
         await pilot.pause()
@@ -130,10 +130,10 @@ async def test_start_watch_pause_stop_then_find_it_in_history_and_stats(app, fac
         await pilot.press("4")
         stats = app.screen
         by_recipe = stats.query_one("#by-recipe", DataTable)
-        assert [(by_recipe.get_row_at(i)[0], by_recipe.get_row_at(i)[1]) for i in range(by_recipe.row_count)] == \
+        assert [(str(by_recipe.get_row_at(i)[0]), by_recipe.get_row_at(i)[1]) for i in range(by_recipe.row_count)] == \
             [("quick", "1/1")]  # a stopped run is not a result of its recipe…
         by_skill = stats.query_one("#by-skill", DataTable)
-        skills = {(by_skill.get_row_at(i)[0], by_skill.get_row_at(i)[1]): by_skill.get_row_at(i)[2]
+        skills = {(str(by_skill.get_row_at(i)[0]), str(by_skill.get_row_at(i)[1])): by_skill.get_row_at(i)[2]
                   for i in range(by_skill.row_count)}
         assert skills[("tiny", "gripper")] == "1/1" and skills[("tiny", "capture")] == "1/1"  # …its attempts are
 

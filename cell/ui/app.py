@@ -226,7 +226,8 @@ class CellApp(App):
                             on_event=None, max_duration_s=self.max_duration_s, lifecycle=self.lifecycle,
                             cell_factory=self.cell_factory)
         except CellError as e:
-            self.notify(error_text(e), title=f"cannot start {Path(path).name}", severity="error", timeout=10)
+            self.notify(error_text(e), title=f"cannot start {Path(path).name}", severity="error", timeout=10,
+                        markup=False)
             return False
         self._token += 1
         token = self._token
@@ -372,10 +373,10 @@ class CellApp(App):
         live.wall_ended = time.monotonic()
         if message.error:
             live.error = message.error
-            self.notify(message.error, title="the run could not go on", severity="error", timeout=10)
+            self.notify(message.error, title="the run could not go on", severity="error", timeout=10, markup=False)
         elif message.summary is not None:
             s = message.summary
-            self.notify(f"{s['recipe']}: {s['successes']}/{len(s['runs'])} trials succeeded", timeout=5)
+            self.notify(f"{s['recipe']}: {s['successes']}/{len(s['runs'])} trials succeeded", timeout=5, markup=False)
         self.runner = None
         if (screen := self._run_screen()) is not None:
             screen.batch_finished(live)
@@ -405,7 +406,7 @@ class CellApp(App):
         try:
             fn()
         except LifecycleError as e:
-            self.notify(str(e), title=f"cannot {what}", severity="warning")
+            self.notify(str(e), title=f"cannot {what}", severity="warning", markup=False)
             return False
         return True
 

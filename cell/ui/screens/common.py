@@ -70,6 +70,6 @@ def refresh_recipe_options(screen: Screen, select: Select, store: Store) -> None
     names = recipe_names(store)
     current = select.value
     with screen.prevent(Select.Changed):
-        select.set_options([(n, n) for n in names])
+        select.set_options([(Text(n), n) for n in names])
         if current is not Select.NULL and current in names:
             select.value = current

@@ -149,9 +149,9 @@ class HistoryScreen(Screen):
         table = self.query_one("#runs-table", DataTable)
         table.clear()
         for r in self.rows:
-            table.add_row(str(r["id"]), r["recipe"], str(r["trial"] + 1),
+            table.add_row(str(r["id"]), Text(r["recipe"]), str(r["trial"] + 1),
                           outcome_text(r["outcome"], labelled=bool(r["labelled"]), recorded=r["recorded_outcome"]),
-                          r["failure_cause"] or "", "-" if r["duration_s"] is None else f"{r['duration_s']:.2f}",
+                          Text(r["failure_cause"] or ""), "-" if r["duration_s"] is None else f"{r['duration_s']:.2f}",
                           started_text(r["started"]), key=str(r["id"]))
         if not self.rows:
             self.run_id = None
@@ -224,9 +224,9 @@ class HistoryScreen(Screen):
             self.attempts.append(final)
             label = a["node_path"].split("/")[-1]
             skill = label if label == a["skill"] else f"{label} ({a['skill']})"
-            table.add_row(str(a["seq"]), skill,
+            table.add_row(str(a["seq"]), Text(skill),
                           outcome_text(final["outcome"], labelled=final["labelled"], recorded=a["outcome"]),
-                          final["cause"] or "",
+                          Text(final["cause"] or ""),
                           "-" if a["duration_s"] is None else f"{a['duration_s']:.2f}",
                           measurements_text(a["measurements"], limit=6), key=str(a["id"]))
         arts = Text("artifacts\n", style="bold")

@@ -133,7 +133,7 @@ class RecipesScreen(Screen):
             description = entry.recipe.description or ""
             if len(description) > DESCRIPTION_CHARS:  # the whole text is in the detail pane
                 description = description[:DESCRIPTION_CHARS - 1] + "…"
-            table.add_row(entry.name, description, last_text, success, key=str(entry.path))
+            table.add_row(Text(entry.name), Text(description), last_text, success, key=str(entry.path))
         if not self.entries:
             self.query_one("#recipe-title", Static).update(
                 Text(f"no recipes (*.yaml) in {self.app.recipes_dir}", style="italic"))

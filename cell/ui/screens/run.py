@@ -167,7 +167,7 @@ class RunScreen(Screen):
         table = self.query_one("#run-attempts", DataTable)
         label = row.node_path.split("/")[-1]
         skill = label if label == row.skill else f"{label} ({row.skill})"
-        table.add_row(str(row.run_id), skill, outcome_text(row.outcome), row.cause or "",
+        table.add_row(str(row.run_id), Text(skill), outcome_text(row.outcome), Text(row.cause or ""),
                       measurements_text(row.measurements), key=str(row.attempt_id))
         while table.row_count > ATTEMPT_ROWS:
             table.remove_row(next(iter(table.rows)))

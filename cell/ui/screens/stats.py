@@ -67,18 +67,18 @@ class StatsScreen(Screen):
         t = self.query_one("#by-recipe", DataTable)
         t.clear()
         for r in self.data["recipe"]:
-            t.add_row(r["recipe"], f"{r['successes']}/{r['runs']}", pct(r["rate"]),
+            t.add_row(Text(r["recipe"]), f"{r['successes']}/{r['runs']}", pct(r["rate"]),
                       f"{pct(r['lo'])}–{pct(r['hi'])}", interval_bar(r["rate"], r["lo"], r["hi"]))
         t = self.query_one("#by-skill", DataTable)
         t.clear()
         for r in self.data["skill"]:
-            t.add_row(r["recipe"], r["skill"], f"{r['successes']}/{r['attempts']}", pct(r["rate"]),
+            t.add_row(Text(r["recipe"]), Text(r["skill"]), f"{r['successes']}/{r['attempts']}", pct(r["rate"]),
                       f"{pct(r['lo'])}–{pct(r['hi'])}", interval_bar(r["rate"], r["lo"], r["hi"]))
         t = self.query_one("#by-cause", DataTable)
         t.clear()
         causes = sorted(self.data["cause"], key=lambda r: (-r["runs"], r["recipe"], r["cause"]))
         for i, r in enumerate(causes, 1):
-            t.add_row(str(i), r["recipe"], r["cause"], str(r["runs"]), str(r["of_runs"]), pct(r["rate"]))
+            t.add_row(str(i), Text(r["recipe"]), Text(r["cause"]), str(r["runs"]), str(r["of_runs"]), pct(r["rate"]))
         self.query_one(DayBars).set_rows(self.data["day"])
 
     def on_select_changed(self, event: Select.Changed) -> None:
