@@ -424,9 +424,8 @@ def length_ratio(views: list[View], knots: np.ndarray, q: np.ndarray, degree: in
     length = float(np.linalg.norm(np.diff(X, axis=0), axis=1).sum())
     implied = []
     for v in views:
-        T_cam_base = np.linalg.inv(np.asarray(v.T_base_cam, float))
-        z = float(np.median(X @ T_cam_base[:3, :3].T[:, 2] + T_cam_base[2, 3]))
         K = np.asarray(v.K, float)
+        z = float(np.median(_project_with_jacobian(X, K, np.asarray(v.T_base_cam, float))[2]))
         implied.append(v.instance.length_px * z / (0.5 * (K[0, 0] + K[1, 1])))
     return length / max(max(implied), 1e-12)
 
